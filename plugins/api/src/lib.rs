@@ -1,0 +1,33 @@
+//! # ebpilco-api
+//!
+//! The plugin API of ebpilco: the traits every plugin implements, the data types they
+//! exchange, config composition (TOML tables that become `typetag` plugins) and the
+//! conformance test kit ([`testing`]).
+//!
+//! Plugin crates depend on this crate only, never on each other; the root package
+//! `ebpilco` links them all together.
+//!
+//! | trait | what it is | implementations |
+//! |---|---|---|
+//! | [`Plant`] | the system being controlled ("the real robot") | `CartPoleOde`, `UrdfPlant` |
+//!
+//! Later traits (dynamics models, policies, costs, optimisers and stages) are added
+//! here as their plugin crates arrive.
+#![warn(missing_docs)]
+
+pub mod config;
+pub mod error;
+pub mod plant;
+pub mod registry;
+pub mod spec;
+pub mod testing;
+
+pub use error::{Error, Result};
+pub use plant::{Plant, rollout};
+pub use registry::PluginInfo;
+pub use spec::{Bounds, PositionVelocity, SystemSpec};
+
+/// Re-exported so that [`register_plugin!`] works in crates that do not depend on
+/// `inventory` themselves.
+#[doc(hidden)]
+pub use inventory;

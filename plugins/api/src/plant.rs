@@ -1,0 +1,63 @@
+//! The [`Plant`] trait: the system being controlled.
+
+use crate::error::Result;
+use crate::spec::SystemSpec;
+
+/// The system being controlled — "the real robot" of a learning experiment.
+///
+/// A plant is a stateful simulator (or a driver for hardware). It holds its input
+/// constant over one sample time (zero-order hold) and reports the true state;
+/// measurement noise is the experiment runner's business, not the plant's.
+///
+/// Plants are plugins: a TOML table `[plant] type = "CartPoleOde"` deserialises into a
+/// `Box<dyn Plant>`, and a plant serialises back to the table that rebuilds it.
+///
+/// # Contract (checked by [`crate::testing::check_plant`])
+/// - [`spec`](Self::spec) is consistent ([`SystemSpec::check`]) and constant;
+/// - [`reset`](Self::reset) then the same inputs gives bit-identical states;
+/// - `step` rejects inputs of the wrong length or with NaN, and saturates inputs
+///   outside [`SystemSpec::input_bounds`];
+/// - a serde round trip gives a plant that produces the same rollouts.
+#[typetag::serde(tag = "type")]
+pub trait Plant: std::fmt::Debug + Send {
+    /// Names, sample time, input bounds and structure of the system.
+    fn spec(&self) -> SystemSpec;
+
+    /// The state the plant starts in before any [`reset`](Self::reset): at rest in
+    /// its stable equilibrium (for the cart-pole: centred, pole hanging down).
+    fn rest_state(&self) -> Vec<f64> {
+        vec![0.0; self.spec().state_dim()]
+    }
+
+    /// Puts the plant into state `x0`.
+    fn reset(&mut self, x0: &[f64]) -> Result<()>;
+
+    /// The current (true, noise-free) state.
+    fn state(&self) -> Vec<f64>;
+
+    /// Holds `u` (saturated into the input bounds) for one sample time and returns
+    /// the state at the end of it.
+    fn step(&mut self, u: &[f64]) -> Result<Vec<f64>>;
+
+    /// A boxed copy, current state included.
+    fn clone_plant(&self) -> Box<dyn Plant>;
+}
+
+impl Clone for Box<dyn Plant> {
+    fn clone(&self) -> Self {
+        self.clone_plant()
+    }
+}
+
+/// Resets `plant` to `x0` and applies `inputs` (one row per control step).
+///
+/// Returns the visited states including `x0`, so `inputs.len() + 1` rows.
+pub fn rollout(plant: &mut dyn Plant, x0: &[f64], inputs: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
+    plant.reset(x0)?;
+    let mut states = Vec::with_capacity(inputs.len() + 1);
+    states.push(plant.state());
+    for u in inputs {
+        states.push(plant.step(u)?);
+    }
+    Ok(states)
+}

@@ -1,0 +1,15 @@
+//! # ebpilco-plants
+//!
+//! Analytic ODE plants. [`CartPoleOde`] is the cart-pole of the MC-PILCO reference
+//! implementation, which the EB-MC-PILCO paper uses for all its experiments.
+//!
+//! Right-hand sides are written once, generic over the scalar type
+//! ([`num_dual::DualNum`]), so the same code gives values (with `f64`) and exact
+//! derivatives (with dual numbers): see [`CartPoleOde::linearize`].
+#![warn(missing_docs)]
+
+mod cartpole;
+mod integrate;
+
+pub use cartpole::{CartPoleOde, CartPoleParams};
+pub use integrate::rk4_step;

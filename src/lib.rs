@@ -1,0 +1,23 @@
+//! # ebpilco
+//!
+//! Model-based reinforcement learning with Gaussian-process dynamics: EB-MC-PILCO
+//! (MC-PILCO policy search warm-started by iLQR on the learned GP model), composed
+//! from config files out of plugins.
+//!
+//! This facade crate re-exports every plugin crate, owns config composition
+//! ([`ExperimentConfig`]), CSV input and output ([`table`]), simulation and the
+//! benchmarks behind the `ebpilco` binary. Because it names every plugin crate,
+//! every `typetag` registration is linked into anything that depends on it.
+#![warn(missing_docs)]
+
+pub mod bench;
+pub mod experiment;
+pub mod fsutil;
+pub mod plugins;
+pub mod simulation;
+pub mod table;
+
+pub use ebpilco_api as api;
+pub use ebpilco_plants as plants;
+pub use ebpilco_rapier as rapier;
+pub use experiment::{ExperimentConfig, PlantTable};

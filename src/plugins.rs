@@ -1,0 +1,77 @@
+//! What plugins are linked in: the listing behind `ebpilco plugins`, and the checks
+//! that each registered example config builds.
+
+use std::path::Path;
+
+use ebpilco_api::PluginInfo;
+use ebpilco_api::config::{self, ConfigError};
+use ebpilco_api::registry::registered;
+
+use crate::experiment::PlantTable;
+
+/// The config table each plugin kind lives in.
+pub const KINDS: &[&str] = &["plant"];
+
+/// A human-readable list of every registered plugin, grouped by kind; with
+/// `examples`, each followed by its example table.
+pub fn listing(examples: bool) -> String {
+    let all = registered();
+    let width = all.iter().map(|p| p.name.len()).max().unwrap_or(0);
+    let mut out = String::new();
+    for kind in KINDS {
+        out.push_str(&format!("[{kind}]\n"));
+        for p in all.iter().filter(|p| p.kind == *kind) {
+            out.push_str(&format!("  {:width$}  {}\n", p.name, p.summary));
+            if examples {
+                out.push_str(&format!("\n    [{kind}]\n"));
+                for line in p.example.lines() {
+                    out.push_str(&format!("    {line}\n"));
+                }
+                out.push('\n');
+            }
+        }
+    }
+    out
+}
+
+/// Deserialises `info`'s example as a table of its kind. Relative paths in examples
+/// are relative to the working directory (the workspace root in tests).
+pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
+    let src = format!("[{}]\n{}", info.kind, info.example);
+    let file = Path::new("<example>");
+    match info.kind {
+        "plant" => config::from_toml_str::<PlantTable>(&src, file).map(|_| ()),
+        other => Err(ConfigError {
+            file: file.into(),
+            line: None,
+            table: format!("[{other}]"),
+            key: None,
+            message: format!(
+                "plugin {} has unknown kind {other:?}; known: {KINDS:?}",
+                info.name
+            ),
+        }),
+    }
+}
+
+/// The type names `typetag` itself knows for `kind`, read from the error it gives for
+/// an unknown type. Used by tests to prove that no plugin is missing from the registry.
+pub fn typetag_names(kind: &str) -> Vec<String> {
+    let src = format!("[{kind}]\ntype = \"\u{1}no such type\"\n");
+    let message = match kind {
+        "plant" => toml::from_str::<PlantTable>(&src)
+            .err()
+            .map(|e| e.message().to_string()),
+        _ => None,
+    }
+    .unwrap_or_default();
+    let Some(expected) = message.split("expected").nth(1) else {
+        return Vec::new();
+    };
+    expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_string)
+        .collect()
+}
