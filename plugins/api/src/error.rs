@@ -47,6 +47,15 @@ pub enum Error {
     /// A config file could not be turned into plugins.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    /// A numerical method failed (e.g. a matrix that stayed indefinite with the
+    /// largest jitter allowed).
+    #[error("numerical failure in {what}: {reason}")]
+    Numerical {
+        /// Where (e.g. "GP delta p_dot: Cholesky of the Gram matrix").
+        what: String,
+        /// What happened.
+        reason: String,
+    },
     /// A simulation engine reported a failure.
     #[error("simulation failed: {0}")]
     Simulation(String),

@@ -10,19 +10,26 @@
 //! | trait | what it is | implementations |
 //! |---|---|---|
 //! | [`Plant`] | the system being controlled ("the real robot") | `CartPoleOde`, `UrdfPlant` |
+//! | [`DynamicsModel`] | one-step dynamics with variance and derivatives | `SpeedIntegrationGp`, `FullStateGp`, `CartPoleOde` |
 //!
-//! Later traits (dynamics models, policies, costs, optimisers and stages) are added
-//! here as their plugin crates arrive.
+//! Solvers report through one [`Observer`] trait; [`optim`] has the shared L-BFGS and
+//! Adam. Later traits (policies, costs, optimisers and stages) are added here as their
+//! plugin crates arrive.
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod error;
+pub mod model;
+pub mod observer;
+pub mod optim;
 pub mod plant;
 pub mod registry;
 pub mod spec;
 pub mod testing;
 
 pub use error::{Error, Result};
+pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
+pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};
 pub use registry::PluginInfo;
 pub use spec::{Bounds, PositionVelocity, SystemSpec};

@@ -1,0 +1,334 @@
+//! A set of independent scalar GPs on the same features: the shared machinery of
+//! [`crate::SpeedIntegrationGp`] and [`crate::FullStateGp`], which differ only in
+//! what the GPs predict and how that becomes the next state.
+
+use std::time::Instant;
+
+use ebpilco_api::model::{FitReport, OutputFit};
+use ebpilco_api::{Error, Observer, Result, SystemSpec};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::config::GpConfig;
+use crate::features::FeatureMap;
+use crate::fit::fit_hyperparameters;
+use crate::kernel::SeArd;
+use crate::posterior::{Posterior, Scratch};
+use crate::sod;
+
+/// One GP of an ensemble.
+#[derive(Debug, Clone)]
+pub struct Output {
+    /// What it predicts, e.g. `delta p_dot`.
+    pub name: String,
+    /// Its posterior.
+    pub posterior: Posterior,
+}
+
+/// Fitted GPs sharing one feature map.
+#[derive(Debug, Clone)]
+pub struct Ensemble {
+    /// The plant's spec.
+    pub spec: SystemSpec,
+    /// `(x, u)` → GP features.
+    pub features: FeatureMap,
+    /// One GP per predicted quantity.
+    pub outputs: Vec<Output>,
+}
+
+/// A fit target: a name and one value per transition.
+pub struct Target {
+    /// E.g. `delta p_dot`.
+    pub name: String,
+    /// One target per transition.
+    pub values: Vec<f64>,
+}
+
+/// Buffers of one batched ensemble prediction and its backward pass.
+#[derive(Debug)]
+pub struct EnsembleTape {
+    cap: usize,
+    /// Rows of the last prediction.
+    pub m: usize,
+    /// The states of the last prediction (`m × nx`).
+    pub x: Vec<f64>,
+    feat: Vec<f64>,
+    d_feat: Vec<f64>,
+    scratch: Vec<Scratch>,
+    /// `∂L/∂(latent mean)` per output, `G × cap` (filled by the model's backward).
+    pub g_mean: Vec<f64>,
+    /// `∂L/∂(latent var)` per output, `G × cap`.
+    pub g_var: Vec<f64>,
+}
+
+impl EnsembleTape {
+    /// Latent mean of output `g` for particle `p` of the last prediction.
+    pub fn mean(&self, g: usize, p: usize) -> f64 {
+        self.scratch[g].mean[p]
+    }
+
+    /// The row capacity.
+    pub fn capacity(&self) -> usize {
+        self.cap
+    }
+}
+
+impl Ensemble {
+    /// Fits one GP per target on the transitions' features, as `config` says.
+    /// `previous` supplies warm-start hyperparameters.
+    pub fn fit(
+        spec: &SystemSpec,
+        states: &[Vec<f64>],
+        inputs: &[Vec<f64>],
+        targets: Vec<Target>,
+        config: &GpConfig,
+        previous: Option<&Ensemble>,
+        observer: &mut dyn Observer,
+    ) -> Result<(Ensemble, FitReport)> {
+        config.check()?;
+        let features = FeatureMap::new(spec);
+        let dim = features.dim();
+        if states.is_empty() {
+            return Err(Error::invalid("GP fit", "no transitions to fit on"));
+        }
+        let mut z = Vec::with_capacity(states.len() * dim);
+        for (x, u) in states.iter().zip(inputs) {
+            features.row(x, u, &mut z);
+        }
+        let names = features.names(spec);
+        let mut outputs = Vec::with_capacity(targets.len());
+        let mut report = FitReport::default();
+        for (g, target) in targets.into_iter().enumerate() {
+            let start = Instant::now();
+            let warm = previous
+                .filter(|_| config.warm_start)
+                .and_then(|p| p.outputs.get(g))
+                .map(|o| o.posterior.hyper.clone());
+            let init = match warm {
+                Some(h) if h.lengthscales.len() == dim => h,
+                _ => config.initial(dim, &target.values)?,
+            };
+            let task = format!("GP {}", target.name);
+            let (hyper, mut lml, iterations) = if config.train {
+                let f = fit_hyperparameters(
+                    &z,
+                    &target.values,
+                    &init,
+                    &config.optimizer,
+                    config.min_noise_std,
+                    config.train_signal,
+                    &task,
+                    observer,
+                );
+                (f.hyper, f.log_marginal_likelihood, f.iterations)
+            } else {
+                (init, f64::NAN, 0)
+            };
+            let kept: Vec<usize> = match &config.sod {
+                Some(s) => sod::select(&z, dim, &hyper, s.std_threshold(&hyper)),
+                None => (0..target.values.len()).collect(),
+            };
+            let zs: Vec<f64> = kept
+                .iter()
+                .flat_map(|&i| z[i * dim..(i + 1) * dim].iter().copied())
+                .collect();
+            let ys: Vec<f64> = kept.iter().map(|&i| target.values[i]).collect();
+            let posterior = Posterior::new(hyper.clone(), zs, ys, &task)?;
+            if !lml.is_finite() {
+                lml = log_marginal_likelihood(&z, &target.values, &hyper);
+            }
+            report.outputs.push(OutputFit {
+                name: target.name.clone(),
+                hyperparameters: hyper.named(&names),
+                log_marginal_likelihood: lml,
+                iterations,
+                seconds: start.elapsed().as_secs_f64(),
+                points: target.values.len(),
+                points_kept: kept.len(),
+            });
+            observer.message(&format!(
+                "{task}: {} of {} points, log ML {lml:.3}, {iterations} iterations, {:.3} s",
+                kept.len(),
+                target.values.len(),
+                start.elapsed().as_secs_f64()
+            ));
+            outputs.push(Output {
+                name: target.name,
+                posterior,
+            });
+        }
+        Ok((
+            Ensemble {
+                spec: spec.clone(),
+                features,
+                outputs,
+            },
+            report,
+        ))
+    }
+
+    /// A tape for up to `cap` rows.
+    pub fn tape(&self, cap: usize) -> EnsembleTape {
+        let (d, g, nx) = (self.features.dim(), self.outputs.len(), self.spec.state_dim());
+        EnsembleTape {
+            cap,
+            m: 0,
+            x: vec![0.0; cap * nx],
+            feat: vec![0.0; d * cap],
+            d_feat: vec![0.0; d * cap],
+            scratch: self.outputs.iter().map(|o| o.posterior.scratch(cap)).collect(),
+            g_mean: vec![0.0; g * cap],
+            g_var: vec![0.0; g * cap],
+        }
+    }
+
+    /// Latent means and variances of every output for the `m` rows of `x`, `u`;
+    /// the variances go to `var_out(g, p, v)`.
+    pub fn predict(&self, x: &[f64], u: &[f64], m: usize, t: &mut EnsembleTape) -> Result<()> {
+        if m > t.cap {
+            return Err(Error::invalid(
+                "GP prediction",
+                format!("{m} rows do not fit a tape made for {}", t.cap),
+            ));
+        }
+        t.m = m;
+        let nx = self.spec.state_dim();
+        t.x[..m * nx].copy_from_slice(&x[..m * nx]);
+        self.features.batch(x, u, m, t.cap, &mut t.feat);
+        for (o, s) in self.outputs.iter().zip(t.scratch.iter_mut()) {
+            o.posterior.predict(&t.feat, m, s);
+        }
+        Ok(())
+    }
+
+    /// Latent variance of output `g`, particle `p`, of the last prediction on `t`.
+    pub fn variance(&self, t: &EnsembleTape, g: usize, p: usize) -> f64 {
+        self.outputs[g].posterior.variance(&t.scratch[g], p)
+    }
+
+    /// Backward from `t.g_mean`, `t.g_var` to the states and inputs: *adds* into
+    /// `d_x` (`m × nx`) and `d_u` (`m × nu`).
+    pub fn backward(&self, t: &mut EnsembleTape, d_x: &mut [f64], d_u: &mut [f64]) {
+        let (m, cap) = (t.m, t.cap);
+        t.d_feat.fill(0.0);
+        for (g, (o, s)) in self.outputs.iter().zip(t.scratch.iter_mut()).enumerate() {
+            let (gm, gv) = (&t.g_mean[g * cap..g * cap + m], &t.g_var[g * cap..g * cap + m]);
+            o.posterior.backward(gm, gv, m, s, &mut t.d_feat);
+        }
+        self.features.backward(&t.x, m, cap, &t.d_feat, d_x, d_u);
+    }
+}
+
+/// `log p(y)` of a GP with hyperparameters `h` on features `z`.
+fn log_marginal_likelihood(z: &[f64], y: &[f64], h: &SeArd) -> f64 {
+    use ebpilco_api::optim::Objective;
+    let dim = h.lengthscales.len();
+    let min_noise = (h.noise_std * 0.5).max(1e-300);
+    let mut nll = crate::fit::NegLogLikelihood::new(z, y, dim, min_noise, true, h.signal_std);
+    let theta = nll.to_theta(h);
+    let mut g = vec![0.0; theta.len()];
+    -nll.value_and_gradient(&theta, &mut g)
+}
+
+/// The serialised form of one fitted GP: hyperparameters and the kept training set.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredOutput {
+    name: String,
+    hyperparameters: SeArd,
+    inputs: Vec<Vec<f64>>,
+    targets: Vec<f64>,
+}
+
+/// The serialised form of an ensemble.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredEnsemble {
+    spec: SystemSpec,
+    outputs: Vec<StoredOutput>,
+}
+
+impl Ensemble {
+    fn to_stored(&self) -> StoredEnsemble {
+        let dim = self.features.dim();
+        StoredEnsemble {
+            spec: self.spec.clone(),
+            outputs: self
+                .outputs
+                .iter()
+                .map(|o| StoredOutput {
+                    name: o.name.clone(),
+                    hyperparameters: o.posterior.hyper.clone(),
+                    inputs: o.posterior.z.chunks(dim).map(<[f64]>::to_vec).collect(),
+                    targets: o.posterior.y.clone(),
+                })
+                .collect(),
+        }
+    }
+
+    fn from_stored(s: StoredEnsemble) -> Result<Self> {
+        s.spec.check()?;
+        let features = FeatureMap::new(&s.spec);
+        let dim = features.dim();
+        let mut outputs = Vec::with_capacity(s.outputs.len());
+        for o in s.outputs {
+            if o.hyperparameters.lengthscales.len() != dim
+                || o.inputs.iter().any(|r| r.len() != dim)
+                || o.inputs.len() != o.targets.len()
+            {
+                return Err(Error::invalid(
+                    format!("fitted GP {}", o.name),
+                    format!(
+                        "needs {dim} lengthscales and {dim} features per training input, one target each"
+                    ),
+                ));
+            }
+            let z = o.inputs.concat();
+            outputs.push(Output {
+                posterior: Posterior::new(o.hyperparameters, z, o.targets, &o.name)?,
+                name: o.name,
+            });
+        }
+        Ok(Ensemble {
+            spec: s.spec,
+            features,
+            outputs,
+        })
+    }
+}
+
+/// Serialises a GP model as its config's fields plus `fitted` (absent before a fit).
+pub fn serialize_model<S: Serializer>(
+    config: &GpConfig,
+    fitted: Option<&Ensemble>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    use serde::ser::Error as _;
+    let mut value = serde_json::to_value(config).map_err(S::Error::custom)?;
+    if let (Some(map), Some(f)) = (value.as_object_mut(), fitted) {
+        map.insert(
+            "fitted".into(),
+            serde_json::to_value(f.to_stored()).map_err(S::Error::custom)?,
+        );
+    }
+    value.serialize(s)
+}
+
+/// Inverse of [`serialize_model`]: the config (unknown keys rejected) and, when a
+/// `fitted` key is present, the rebuilt posterior.
+pub fn deserialize_model<'de, D: Deserializer<'de>>(d: D) -> Result<(GpConfig, Option<Ensemble>), D::Error> {
+    use serde::de::Error as _;
+    let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+    let fitted = map.remove("fitted");
+    let config: GpConfig =
+        serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+    config.check().map_err(D::Error::custom)?;
+    let fitted = match fitted {
+        Some(v) => {
+            let stored: StoredEnsemble =
+                serde_json::from_value(v).map_err(|e| D::Error::custom(format!("fitted: {e}")))?;
+            Some(Ensemble::from_stored(stored).map_err(|e| D::Error::custom(format!("fitted: {e}")))?)
+        }
+        None => None,
+    };
+    Ok((config, fitted))
+}

@@ -1,0 +1,300 @@
+//! Hyperparameter fitting by maximising the log marginal likelihood with analytic
+//! gradients.
+//!
+//! The unconstrained parameters are `θ = [log ℓ_1..log ℓ_D, log λ, ρ]` with
+//! `σ_n² = σ_min² + e^{2ρ}`, which keeps the noise above its lower bound without a
+//! constrained optimiser. The loss is the negative log marginal likelihood
+//!
+//! ```text
+//! L(θ) = ½ yᵀΓ⁻¹y + ½ log|Γ| + ½ N log 2π,   Γ = K + σ_n² I
+//! ∂L/∂θ_k = ½ tr((Γ⁻¹ − ααᵀ) ∂Γ/∂θ_k),      α = Γ⁻¹y
+//! ```
+
+use ebpilco_api::Observer;
+use ebpilco_api::optim::{Adam, Lbfgs, Objective};
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use crate::kernel::SeArd;
+use crate::linalg;
+
+/// How the hyperparameters are optimised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
+pub enum FitMethod {
+    /// L-BFGS (the default): converges in tens of iterations.
+    Lbfgs {
+        /// Iteration cap.
+        #[serde(default = "default_lbfgs_iterations")]
+        max_iterations: usize,
+        /// Relative decrease of the loss at which to stop.
+        #[serde(default = "default_value_tolerance")]
+        value_tolerance: f64,
+    },
+    /// Full-batch Adam, the MC-PILCO reference's schedule (lr 0.01, 1501 epochs).
+    Adam {
+        /// Learning rate.
+        #[serde(default = "default_adam_lr")]
+        lr: f64,
+        /// Number of steps.
+        #[serde(default = "default_adam_epochs")]
+        epochs: usize,
+    },
+}
+
+fn default_lbfgs_iterations() -> usize {
+    200
+}
+fn default_value_tolerance() -> f64 {
+    1e-9
+}
+fn default_adam_lr() -> f64 {
+    0.01
+}
+fn default_adam_epochs() -> usize {
+    1501
+}
+
+impl Default for FitMethod {
+    fn default() -> Self {
+        FitMethod::Lbfgs {
+            max_iterations: default_lbfgs_iterations(),
+            value_tolerance: default_value_tolerance(),
+        }
+    }
+}
+
+/// The negative log marginal likelihood of one GP as an [`Objective`].
+pub struct NegLogLikelihood<'a> {
+    y: &'a [f64],
+    /// Squared differences per feature, `D` matrices of `N × N` (lower triangle used).
+    diff2: Vec<Mat<f64>>,
+    min_noise_var: f64,
+    train_signal: bool,
+    fixed_log_signal: f64,
+}
+
+impl<'a> NegLogLikelihood<'a> {
+    /// The loss for features `z` (`N × D` row-major) and targets `y`.
+    pub fn new(
+        z: &[f64],
+        y: &'a [f64],
+        dim: usize,
+        min_noise_std: f64,
+        train_signal: bool,
+        signal_std: f64,
+    ) -> Self {
+        let n = y.len();
+        let diff2 = (0..dim)
+            .map(|d| Mat::from_fn(n, n, |i, j| (z[i * dim + d] - z[j * dim + d]).powi(2)))
+            .collect();
+        NegLogLikelihood {
+            y,
+            diff2,
+            min_noise_var: min_noise_std * min_noise_std,
+            train_signal,
+            fixed_log_signal: signal_std.ln(),
+        }
+    }
+
+    /// Unconstrained parameters of `h`.
+    pub fn to_theta(&self, h: &SeArd) -> Vec<f64> {
+        let mut t: Vec<f64> = h.lengthscales.iter().map(|l| l.ln()).collect();
+        if self.train_signal {
+            t.push(h.signal_std.ln());
+        }
+        let excess =
+            (h.noise_std * h.noise_std - self.min_noise_var).max(1e-30 * self.min_noise_var.max(1e-300));
+        t.push(0.5 * excess.ln());
+        t
+    }
+
+    /// Hyperparameters at `θ`.
+    pub fn from_theta(&self, t: &[f64]) -> SeArd {
+        let dim = self.diff2.len();
+        let log_signal = if self.train_signal {
+            t[dim]
+        } else {
+            self.fixed_log_signal
+        };
+        SeArd {
+            lengthscales: t[..dim].iter().map(|v| v.exp()).collect(),
+            signal_std: log_signal.exp(),
+            noise_std: (self.min_noise_var + (2.0 * t[t.len() - 1]).exp()).sqrt(),
+        }
+    }
+}
+
+impl Objective for NegLogLikelihood<'_> {
+    fn value_and_gradient(&mut self, t: &[f64], grad: &mut [f64]) -> f64 {
+        let (n, dim) = (self.y.len(), self.diff2.len());
+        let h = self.from_theta(t);
+        let inv_ls2: Vec<f64> = h.lengthscales.iter().map(|l| 1.0 / (l * l)).collect();
+        let signal_var = h.signal_std * h.signal_std;
+        let noise_var = h.noise_std * h.noise_std;
+        let mut k = Mat::zeros(n, n);
+        for j in 0..n {
+            for i in j..n {
+                let e: f64 = (0..dim).map(|d| self.diff2[d][(i, j)] * inv_ls2[d]).sum();
+                k[(i, j)] = signal_var * (-e).exp();
+            }
+        }
+        let mut gamma = k.clone();
+        for i in 0..n {
+            gamma[(i, i)] += noise_var;
+        }
+        let Some(l) = linalg::cholesky(&gamma) else {
+            return f64::INFINITY;
+        };
+        let mut alpha = self.y.to_vec();
+        linalg::solve_cholesky(&l, &mut alpha);
+        let log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
+        let fit: f64 = self.y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
+        let value = 0.5 * (fit + log_det + n as f64 * (2.0 * std::f64::consts::PI).ln());
+        // W = Γ⁻¹ − ααᵀ; ∂L/∂θ = ½ Σ_ij W_ij ∂Γ_ij/∂θ (symmetric: off-diagonal twice).
+        let inv = linalg::inverse_from_cholesky(&l);
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let mut trace_w = 0.0;
+        let mut sum_wk = 0.0;
+        for j in 0..n {
+            for i in j..n {
+                let w = inv[(i, j)] - alpha[i] * alpha[j];
+                let weight = if i == j { 1.0 } else { 2.0 };
+                let wk = weight * w * k[(i, j)];
+                sum_wk += wk;
+                if i == j {
+                    trace_w += w;
+                } else {
+                    for d in 0..dim {
+                        // ∂K/∂log ℓ_d = 2 K Δ²/ℓ_d²
+                        grad[d] += wk * self.diff2[d][(i, j)] * inv_ls2[d];
+                    }
+                }
+            }
+        }
+        if self.train_signal {
+            grad[dim] = sum_wk; // ½ Σ W ∘ 2K
+        }
+        let excess = noise_var - self.min_noise_var;
+        grad[t.len() - 1] = trace_w * excess; // ½ tr(W) · 2 e^{2ρ}
+        if value.is_finite() { value } else { f64::INFINITY }
+    }
+}
+
+/// Result of fitting one GP's hyperparameters.
+#[derive(Debug, Clone)]
+pub struct HyperFit {
+    /// The fitted hyperparameters.
+    pub hyper: SeArd,
+    /// Log marginal likelihood there.
+    pub log_marginal_likelihood: f64,
+    /// Optimiser iterations.
+    pub iterations: usize,
+}
+
+/// Optimises `init` on features `z` (`N × D`) and targets `y`.
+#[allow(clippy::too_many_arguments)]
+pub fn fit_hyperparameters(
+    z: &[f64],
+    y: &[f64],
+    init: &SeArd,
+    method: &FitMethod,
+    min_noise_std: f64,
+    train_signal: bool,
+    task: &str,
+    observer: &mut dyn Observer,
+) -> HyperFit {
+    let mut nll = NegLogLikelihood::new(
+        z,
+        y,
+        init.lengthscales.len(),
+        min_noise_std,
+        train_signal,
+        init.signal_std,
+    );
+    let theta0 = nll.to_theta(init);
+    let (theta, value, iterations) = match *method {
+        FitMethod::Lbfgs {
+            max_iterations,
+            value_tolerance,
+        } => {
+            let opt = Lbfgs {
+                max_iterations,
+                value_tolerance,
+                gradient_tolerance: 1e-7,
+                memory: 10,
+            };
+            let m = opt.minimize(&mut nll, &theta0, task, observer);
+            (m.x, m.value, m.iterations)
+        }
+        FitMethod::Adam { lr, epochs } => {
+            let mut theta = theta0.clone();
+            let mut grad = vec![0.0; theta.len()];
+            let mut adam = Adam::new(theta.len(), lr);
+            let (mut best, mut best_theta) = (f64::INFINITY, theta.clone());
+            for epoch in 0..epochs {
+                let v = nll.value_and_gradient(&theta, &mut grad);
+                if !v.is_finite() {
+                    break; // Keep the best finite point so far.
+                }
+                if v < best {
+                    best = v;
+                    best_theta.clone_from(&theta);
+                }
+                observer.progress(&ebpilco_api::Progress {
+                    solver: "adam",
+                    task,
+                    iteration: epoch,
+                    value: v,
+                });
+                adam.step(&mut theta, &grad);
+            }
+            (best_theta, best, epochs)
+        }
+    };
+    HyperFit {
+        hyper: nll.from_theta(&theta),
+        log_marginal_likelihood: -value,
+        iterations,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_matches_central_differences() {
+        let dim = 2;
+        let z: Vec<f64> = (0..16).map(|i| ((i * 7919) % 13) as f64 / 6.0 - 1.0).collect();
+        let y: Vec<f64> = (0..8)
+            .map(|i| (z[2 * i] * 2.0).sin() + 0.3 * z[2 * i + 1])
+            .collect();
+        for train_signal in [true, false] {
+            let mut f = NegLogLikelihood::new(&z, &y, dim, 1e-3, train_signal, 0.8);
+            let h = SeArd {
+                lengthscales: vec![0.7, 1.3],
+                signal_std: 0.8,
+                noise_std: 0.2,
+            };
+            let t = f.to_theta(&h);
+            let back = f.from_theta(&t);
+            assert!((back.noise_std - 0.2).abs() < 1e-12 && (back.lengthscales[1] - 1.3).abs() < 1e-12);
+            let mut g = vec![0.0; t.len()];
+            f.value_and_gradient(&t, &mut g);
+            for k in 0..t.len() {
+                let (mut tp, mut tm) = (t.clone(), t.clone());
+                tp[k] += 1e-6;
+                tm[k] -= 1e-6;
+                let mut scratch = vec![0.0; t.len()];
+                let fd = (f.value_and_gradient(&tp, &mut scratch) - f.value_and_gradient(&tm, &mut scratch))
+                    / 2e-6;
+                assert!(
+                    (fd - g[k]).abs() < 1e-6 * fd.abs().max(1.0),
+                    "θ[{k}]: analytic {} fd {fd}",
+                    g[k]
+                );
+            }
+        }
+    }
+}

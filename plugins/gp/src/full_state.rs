@@ -1,0 +1,149 @@
+//! The full-state GP model: one GP per state entry.
+
+use ebpilco_api::model::FitReport;
+use ebpilco_api::{
+    DynamicsModel, Observer, PluginInfo, Result, SystemSpec, Tape, Transitions, register_plugin,
+};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use crate::config::GpConfig;
+use crate::ensemble::{Ensemble, Target, deserialize_model, serialize_model};
+use crate::model_common::{check_backward, check_predict, fitted, new_tape, tape_mut};
+
+const NAME: &str = "FullStateGp";
+
+/// One GP per state entry predicting its change over a sample time (the paper's
+/// eq. (delta-posterior)): `x' = x + Δ`, `Δ_i ~ GP_i`, independent. Works for any
+/// plant, mechanical or not.
+#[derive(Debug, Clone, Default)]
+pub struct FullStateGp {
+    /// Settings.
+    pub config: GpConfig,
+    fitted: Option<Ensemble>,
+}
+
+impl FullStateGp {
+    /// An unfitted model.
+    pub fn new(config: GpConfig) -> Result<Self> {
+        config.check()?;
+        Ok(FullStateGp { config, fitted: None })
+    }
+
+    /// The fitted GPs (one per state), if fitted.
+    pub fn ensemble(&self) -> Option<&Ensemble> {
+        self.fitted.as_ref()
+    }
+}
+
+impl Serialize for FullStateGp {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        serialize_model(&self.config, self.fitted.as_ref(), s)
+    }
+}
+
+impl<'de> Deserialize<'de> for FullStateGp {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (config, fitted) = deserialize_model(d)?;
+        Ok(FullStateGp { config, fitted })
+    }
+}
+
+#[typetag::serde]
+impl DynamicsModel for FullStateGp {
+    fn fit(
+        &mut self,
+        spec: &SystemSpec,
+        data: &Transitions,
+        observer: &mut dyn Observer,
+    ) -> Result<FitReport> {
+        data.check(spec)?;
+        let targets = (0..spec.state_dim())
+            .map(|i| Target {
+                name: format!("delta {}", spec.state_names[i]),
+                values: data
+                    .states
+                    .iter()
+                    .zip(&data.next_states)
+                    .map(|(x, y)| y[i] - x[i])
+                    .collect(),
+            })
+            .collect();
+        let (ens, report) = Ensemble::fit(
+            spec,
+            &data.states,
+            &data.inputs,
+            targets,
+            &self.config,
+            self.fitted.as_ref(),
+            observer,
+        )?;
+        self.fitted = Some(ens);
+        Ok(report)
+    }
+
+    fn spec(&self) -> Option<&SystemSpec> {
+        self.fitted.as_ref().map(|f| &f.spec)
+    }
+
+    fn new_tape(&self, particles: usize) -> Result<Tape> {
+        new_tape(fitted(&self.fitted, NAME)?, particles)
+    }
+
+    fn predict(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        tape: &mut Tape,
+        mean: &mut [f64],
+        var: &mut [f64],
+    ) -> Result<()> {
+        let ens = fitted(&self.fitted, NAME)?;
+        let m = check_predict(&ens.spec, x, u, mean, var)?;
+        let t = tape_mut(tape, NAME)?;
+        ens.predict(x, u, m, t)?;
+        let nx = ens.spec.state_dim();
+        for p in 0..m {
+            for i in 0..nx {
+                mean[p * nx + i] = x[p * nx + i] + t.mean(i, p);
+                var[p * nx + i] = ens.variance(t, i, p);
+            }
+        }
+        Ok(())
+    }
+
+    fn backward(
+        &self,
+        tape: &mut Tape,
+        d_mean: &[f64],
+        d_var: &[f64],
+        d_x: &mut [f64],
+        d_u: &mut [f64],
+    ) -> Result<()> {
+        let ens = fitted(&self.fitted, NAME)?;
+        let t = tape_mut(tape, NAME)?;
+        let (m, cap) = (t.m, t.capacity());
+        check_backward(&ens.spec, m, d_mean, d_var, d_x, d_u)?;
+        let nx = ens.spec.state_dim();
+        d_x.copy_from_slice(d_mean);
+        d_u.fill(0.0);
+        for p in 0..m {
+            for i in 0..nx {
+                t.g_mean[i * cap + p] = d_mean[p * nx + i];
+                t.g_var[i * cap + p] = d_var[p * nx + i];
+            }
+        }
+        ens.backward(t, d_x, d_u);
+        Ok(())
+    }
+
+    fn clone_model(&self) -> Box<dyn DynamicsModel> {
+        Box::new(self.clone())
+    }
+}
+
+register_plugin!(PluginInfo {
+    kind: "model",
+    name: NAME,
+    summary: "one SE-ARD GP per state entry predicting its change (any plant)",
+    example: "type = \"FullStateGp\"\nlengthscales = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+});

@@ -1,0 +1,179 @@
+//! The `ebpilco` binary as a user drives it: simulate, check, and the errors for
+//! bad configs, CSVs and arguments.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn ebpilco(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ebpilco"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
+fn stdout(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout.clone()).unwrap()
+}
+
+fn stderr(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "unexpectedly succeeded: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8(out.stderr.clone()).unwrap()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn simulate_writes_one_row_per_step_plus_the_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_csv = dir.path().join("x.csv");
+    for config in [
+        "models/cartpole/simulate.toml",
+        "models/cartpole/simulate-rapier.toml",
+    ] {
+        stdout(&ebpilco(&[
+            "simulate",
+            config,
+            "--inputs",
+            "models/cartpole/inputs-sine.csv",
+            "--out",
+            out_csv.to_str().unwrap(),
+        ]));
+        let text = std::fs::read_to_string(&out_csv).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "t,p,p_dot,theta,theta_dot", "{config}");
+        assert_eq!(lines.len(), 1 + 61, "{config}: header + 61 states for 60 inputs");
+        assert_eq!(lines[1], "0,0,0,0,0");
+        assert!(lines[61].starts_with("3,"), "{}", lines[61]);
+        let last: Vec<f64> = lines[61].split(',').map(|v| v.parse().unwrap()).collect();
+        // The sine input pushes the cart ~13.5 m to the right (see rust-stack.md §1.6).
+        assert!((last[1] - 13.55).abs() < 0.05, "{config}: final p = {}", last[1]);
+    }
+}
+
+#[test]
+fn simulate_takes_x0_and_writes_to_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let inputs = write(dir.path(), "u.csv", "u\n0\n");
+    let text = stdout(&ebpilco(&[
+        "simulate",
+        "models/cartpole/simulate.toml",
+        "--inputs",
+        inputs.to_str().unwrap(),
+        "--x0",
+        "-1,0,3.14,0",
+    ]));
+    let rows: Vec<&str> = text.lines().collect();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[1], "0,-1,0,3.14,0");
+}
+
+#[test]
+fn bad_csvs_name_the_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("force\n1\n", ":1: header is `force`, expected `u`"),
+        ("u\n1\n2,3\n", ":3: expected 1 columns (u), found 2"),
+        ("u\n1\nabc\n", ":3: column `u`: \"abc\" is not a number"),
+        ("u\n1\n2\nNaN\n", ":4: column `u`: NaN is not a finite number"),
+    ];
+    for (i, (text, expected)) in cases.iter().enumerate() {
+        let csv = write(dir.path(), &format!("bad{i}.csv"), text);
+        let err = stderr(&ebpilco(&[
+            "simulate",
+            "models/cartpole/simulate.toml",
+            "--inputs",
+            csv.to_str().unwrap(),
+        ]));
+        assert!(err.contains(&format!("bad{i}.csv{expected}")), "{err}");
+    }
+    let err = stderr(&ebpilco(&[
+        "simulate",
+        "models/cartpole/simulate.toml",
+        "--inputs",
+        "/no/such.csv",
+    ]));
+    assert!(err.contains("/no/such.csv: cannot read the file"), "{err}");
+    let err = stderr(&ebpilco(&[
+        "simulate",
+        "models/cartpole/simulate.toml",
+        "--inputs",
+        "models/cartpole/inputs-sine.csv",
+        "--x0",
+        "0,0,x,0",
+    ]));
+    assert!(
+        err.contains("--x0: entry 3 (\"x\") is not a finite number"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_prints_the_resolved_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write(
+        dir.path(),
+        "c.toml",
+        "[plant]\ntype = \"CartPoleOde\"\npole_length = 0.6\n",
+    );
+    let text = stdout(&ebpilco(&["check", cfg.to_str().unwrap()]));
+    assert!(text.contains("pole_length = 0.6\n"), "{text}");
+    assert!(
+        text.contains("cart_mass = 0.5\n") && text.contains("substeps = 50\n"),
+        "{text}"
+    );
+    // The printed config is itself a valid config that gives the same output.
+    let again = write(dir.path(), "again.toml", &text);
+    assert_eq!(stdout(&ebpilco(&["check", again.to_str().unwrap()])), text);
+}
+
+#[test]
+fn bad_configs_name_file_line_table_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "[plant]\ntype = \"CartPoleRapier\"\n",
+            ":2: table [plant] key `type`: unknown variant `CartPoleRapier`",
+        ),
+        (
+            "[plant]\nfriction = 0.1\n",
+            ":1: table [plant] key `type`: missing field `type`",
+        ),
+        (
+            "[plant]\ntype = \"CartPoleOde\"\nmass_cart = 1.0\n",
+            ":3: table [plant] key `mass_cart`: unknown field",
+        ),
+        (
+            "[plant]\ntype = \"CartPoleOde\"\ndt = 0.05\npole_mass = \"heavy\"\n",
+            ":4: table [plant] key `pole_mass`: invalid type: string \"heavy\", expected f64",
+        ),
+        (
+            "[plant]\ntype = \"CartPoleOde\"\nsubsteps = 0\n",
+            ":3: table [plant] key `substeps`: must be between 1 and 100000, got 0",
+        ),
+        (
+            "seed = 1\n[plant]\ntype = \"CartPoleOde\"\n",
+            ":1: key `seed`: unknown field `seed`",
+        ),
+        ("[plant\ntype = 1\n", ":1:"),
+    ];
+    for (i, (text, expected)) in cases.iter().enumerate() {
+        let cfg = write(dir.path(), &format!("bad{i}.toml"), text);
+        let err = stderr(&ebpilco(&["check", cfg.to_str().unwrap()]));
+        assert!(err.contains(&format!("bad{i}.toml{expected}")), "case {i}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
