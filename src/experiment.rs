@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use ebpilco_api::Plant;
 use ebpilco_api::config::{self, ConfigError};
+use ebpilco_api::{DynamicsModel, Plant};
 use serde::{Deserialize, Serialize};
 
 /// A whole experiment file. Every table is a plugin chosen by its `type` key.
@@ -21,6 +21,9 @@ use serde::{Deserialize, Serialize};
 pub struct ExperimentConfig {
     /// The system being controlled.
     pub plant: Box<dyn Plant>,
+    /// The dynamics model learned from the plant's data (or a known model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<Box<dyn DynamicsModel>>,
 }
 
 impl ExperimentConfig {
@@ -47,5 +50,21 @@ impl PlantTable {
     /// Loads the `[plant]` table of the config file at `path`.
     pub fn load(path: &Path) -> Result<Box<dyn Plant>, ConfigError> {
         config::load::<PlantTable>(path).map(|t| t.plant)
+    }
+}
+
+/// The `[plant]` and `[model]` tables of a config file (`ebpilco model fit`).
+#[derive(Debug, Deserialize)]
+pub struct ModelTable {
+    /// The plant, for its spec.
+    pub plant: Box<dyn Plant>,
+    /// The model.
+    pub model: Box<dyn DynamicsModel>,
+}
+
+impl ModelTable {
+    /// Loads the `[plant]` and `[model]` tables of the config file at `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        config::load(path)
     }
 }

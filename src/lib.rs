@@ -13,11 +13,13 @@
 pub mod bench;
 pub mod experiment;
 pub mod fsutil;
+pub mod model_io;
 pub mod plugins;
 pub mod simulation;
 pub mod table;
 
 pub use ebpilco_api as api;
+pub use ebpilco_gp as gp;
 pub use ebpilco_plants as plants;
 pub use ebpilco_rapier as rapier;
-pub use experiment::{ExperimentConfig, PlantTable};
+pub use experiment::{ExperimentConfig, ModelTable, PlantTable};

@@ -9,8 +9,15 @@ use ebpilco_api::registry::registered;
 
 use crate::experiment::PlantTable;
 
+/// Just a `[model]` table.
+#[derive(serde::Deserialize)]
+struct ModelOnly {
+    #[allow(dead_code)]
+    model: Box<dyn ebpilco_api::DynamicsModel>,
+}
+
 /// The config table each plugin kind lives in.
-pub const KINDS: &[&str] = &["plant"];
+pub const KINDS: &[&str] = &["plant", "model"];
 
 /// A human-readable list of every registered plugin, grouped by kind; with
 /// `examples`, each followed by its example table.
@@ -41,6 +48,7 @@ pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
     let file = Path::new("<example>");
     match info.kind {
         "plant" => config::from_toml_str::<PlantTable>(&src, file).map(|_| ()),
+        "model" => config::from_toml_str::<ModelOnly>(&src, file).map(|_| ()),
         other => Err(ConfigError {
             file: file.into(),
             line: None,
@@ -57,15 +65,18 @@ pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
 /// The type names `typetag` itself knows for `kind`, read from the error it gives for
 /// an unknown type. Used by tests to prove that no plugin is missing from the registry.
 pub fn typetag_names(kind: &str) -> Vec<String> {
-    let src = format!("[{kind}]\ntype = \"\u{1}no such type\"\n");
+    let src = format!("[{kind}]\ntype = \"no-such-type\"\n");
     let message = match kind {
         "plant" => toml::from_str::<PlantTable>(&src)
+            .err()
+            .map(|e| e.message().to_string()),
+        "model" => toml::from_str::<ModelOnly>(&src)
             .err()
             .map(|e| e.message().to_string()),
         _ => None,
     }
     .unwrap_or_default();
-    let Some(expected) = message.split("expected").nth(1) else {
+    let Some((_, expected)) = message.split_once(", expected") else {
         return Vec::new();
     };
     expected

@@ -169,6 +169,11 @@ impl CartPoleOde {
         &self.params
     }
 
+    /// The spec, without a copy.
+    pub fn spec_ref(&self) -> &SystemSpec {
+        &self.spec
+    }
+
     /// Time derivative of the state under force `u` (the equations above), for any
     /// scalar type.
     pub fn derivative<D: DualNum<Primitive = f64> + Copy>(&self, x: &[D; 4], u: D) -> [D; 4] {
@@ -199,7 +204,7 @@ impl CartPoleOde {
     /// Exact Jacobians of the sample-time map at `(x, u)` by forward-mode dual numbers
     /// through the integrator: `(next state, ∂next/∂x (row-major 4×4), ∂next/∂u)`.
     /// `u` is used as given (no saturation), so the derivative is that of the smooth map.
-    pub fn linearize(&self, x: &[f64; 4], u: f64) -> ([f64; 4], [[f64; 4]; 4], [f64; 4]) {
+    pub fn jacobians(&self, x: &[f64; 4], u: f64) -> ([f64; 4], [[f64; 4]; 4], [f64; 4]) {
         let seed = |j: usize| -> ([Dual64; 4], Dual64) {
             let xs = std::array::from_fn(|i| Dual64::new(x[i], if i == j { 1.0 } else { 0.0 }));
             (xs, Dual64::new(u, if j == 4 { 1.0 } else { 0.0 }))

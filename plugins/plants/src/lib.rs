@@ -5,10 +5,12 @@
 //!
 //! Right-hand sides are written once, generic over the scalar type
 //! ([`num_dual::DualNum`]), so the same code gives values (with `f64`) and exact
-//! derivatives (with dual numbers): see [`CartPoleOde::linearize`].
+//! derivatives (with dual numbers): see [`CartPoleOde::jacobians`]. The cart-pole is
+//! also an [`ebpilco_api::DynamicsModel`]: the known model, for iLQR on the true system.
 #![warn(missing_docs)]
 
 mod cartpole;
+mod cartpole_model;
 mod integrate;
 
 pub use cartpole::{CartPoleOde, CartPoleParams};

@@ -86,13 +86,13 @@ fn agrees_with_an_accurate_solution_to_1e_6_over_3_s() {
 }
 
 #[test]
-fn linearize_matches_central_differences() {
+fn jacobians_match_central_differences() {
     let plant = CartPoleOde::default();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for _ in 0..10 {
         let x: [f64; 4] = std::array::from_fn(|_| rng.random_range(-3.0..3.0));
         let u = rng.random_range(-10.0..10.0);
-        let (next, f_x, f_u) = plant.linearize(&x, u);
+        let (next, f_x, f_u) = plant.jacobians(&x, u);
         let value = plant.flow(&x, u);
         for i in 0..4 {
             // Dual arithmetic may round differently in the last bit.
@@ -189,4 +189,24 @@ fn defaults_are_the_mc_pilco_cart_pole() {
     let json = serde_json::to_value(from_toml.as_ref()).unwrap();
     assert_eq!(json["pole_length"], 0.6);
     assert_eq!(json["cart_mass"], 0.5);
+}
+
+#[test]
+fn as_a_model_it_passes_the_dynamics_model_kit() {
+    let model = CartPoleOde::default();
+    let points = vec![
+        (vec![0.0, 0.0, 0.1, 0.0], vec![2.0]),
+        (vec![0.3, -1.0, 2.8, 3.0], vec![-7.5]),
+        (vec![-0.5, 0.5, -3.5, -6.0], vec![9.0]),
+    ];
+    ebpilco_api::testing::check_dynamics_model(&model, &points);
+    let mut plant = CartPoleOde::default();
+    plant.reset(&points[1].0).unwrap();
+    let (mean, var) = ebpilco_api::model::predict_one(&model, &points[1].0, &points[1].1).unwrap();
+    assert_eq!(
+        mean,
+        plant.step(&points[1].1).unwrap(),
+        "the model is the plant's one-step map"
+    );
+    assert_eq!(var, vec![0.0; 4]);
 }
