@@ -11,6 +11,8 @@
 //! |---|---|---|
 //! | [`Plant`] | the system being controlled ("the real robot") | `CartPoleOde`, `UrdfPlant` |
 //! | [`DynamicsModel`] | one-step dynamics with variance and derivatives | `SpeedIntegrationGp`, `FullStateGp`, `CartPoleOde` |
+//! | [`Cost`] | per-step cost with batched gradients and quadratic expansions | (costs crate) |
+//! | [`TrajectoryOptimizer`] | a locally optimal plan with feedback gains | `Ilqr` |
 //!
 //! Solvers report through one [`Observer`] trait; [`optim`] has the shared L-BFGS and
 //! Adam. Later traits (policies, costs, optimisers and stages) are added here as their
@@ -18,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod cost;
 pub mod error;
 pub mod model;
 pub mod observer;
@@ -26,13 +29,16 @@ pub mod plant;
 pub mod registry;
 pub mod spec;
 pub mod testing;
+pub mod trajectory;
 
+pub use cost::{Cost, CostExpansion};
 pub use error::{Error, Result};
 pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
 pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};
 pub use registry::PluginInfo;
 pub use spec::{Bounds, PositionVelocity, SystemSpec};
+pub use trajectory::{Plan, TrajectoryOptimizer};
 
 /// Re-exported so that [`register_plugin!`] works in crates that do not depend on
 /// `inventory` themselves.

@@ -1,0 +1,80 @@
+//! The [`Cost`] trait: the per-step cost of a state and an applied input.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::spec::SystemSpec;
+
+/// Value and first and second derivatives of a cost at one `(x, u)`. Matrices are
+/// row-major.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CostExpansion {
+    /// `c(x, u)`.
+    pub value: f64,
+    /// `∂c/∂x` (`nx`).
+    pub c_x: Vec<f64>,
+    /// `∂c/∂u` (`nu`).
+    pub c_u: Vec<f64>,
+    /// `∂²c/∂x²` (`nx × nx`).
+    pub c_xx: Vec<f64>,
+    /// `∂²c/∂u²` (`nu × nu`).
+    pub c_uu: Vec<f64>,
+    /// `∂²c/∂u∂x` (`nu × nx`).
+    pub c_ux: Vec<f64>,
+}
+
+/// A running cost `c(x, u)`, where `u` is the input as applied to the system (after
+/// any squashing), and its terminal form `c_f(x)`.
+///
+/// MC-PILCO uses the batched value with its reverse-mode gradient; iLQR uses the
+/// quadratic expansion. The conformance kit ([`crate::testing::check_cost`]) checks
+/// every derivative against finite differences.
+#[typetag::serde(tag = "type")]
+pub trait Cost: std::fmt::Debug + Send + Sync {
+    /// Checks the cost's parameters against the system (dimensions, indices).
+    fn check(&self, spec: &SystemSpec) -> Result<()>;
+
+    /// `c(x, u)`.
+    fn value(&self, x: &[f64], u: &[f64]) -> f64;
+
+    /// Values of `m` rows (`x`: `m × nx`, `u`: `m × nu`) into `out` (`m`).
+    fn batch_value(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+        let m = out.len();
+        let (nx, nu) = (x.len() / m.max(1), u.len() / m.max(1));
+        for (p, o) in out.iter_mut().enumerate() {
+            *o = self.value(&x[p * nx..(p + 1) * nx], &u[p * nu..(p + 1) * nu]);
+        }
+    }
+
+    /// Reverse mode of [`Self::batch_value`]: given `∂L/∂c` per row, *adds* `∂L/∂x`
+    /// (`m × nx`) and `∂L/∂u` (`m × nu`).
+    fn batch_backward(&self, x: &[f64], u: &[f64], d_c: &[f64], d_x: &mut [f64], d_u: &mut [f64]);
+
+    /// Value, gradient and Hessian at `(x, u)`.
+    fn expand(&self, x: &[f64], u: &[f64]) -> CostExpansion;
+
+    /// Terminal cost `c_f(x)`; by default the running cost at zero input.
+    fn terminal(&self, x: &[f64], nu: usize) -> f64 {
+        self.value(x, &vec![0.0; nu])
+    }
+
+    /// Expansion of [`Self::terminal`] (its `u` parts are empty); by default the running
+    /// cost's expansion at zero input.
+    fn expand_terminal(&self, x: &[f64], nu: usize) -> CostExpansion {
+        let mut e = self.expand(x, &vec![0.0; nu]);
+        e.value = self.terminal(x, nu);
+        e.c_u.clear();
+        e.c_uu.clear();
+        e.c_ux.clear();
+        e
+    }
+
+    /// A boxed copy.
+    fn clone_cost(&self) -> Box<dyn Cost>;
+}
+
+impl Clone for Box<dyn Cost> {
+    fn clone(&self) -> Self {
+        self.clone_cost()
+    }
+}

@@ -1,0 +1,21 @@
+//! The conformance kit: one call per trait checks the contracts every implementation
+//! must keep. Plugin authors call these from their own tests:
+//!
+//! ```ignore
+//! #[test]
+//! fn conforms() {
+//!     ebpilco_api::testing::check_plant(Box::new(MyPlant::default()));
+//! }
+//! ```
+//!
+//! The checks panic with a description of the first violated contract, like `assert!`.
+
+mod cost;
+mod model;
+mod numeric;
+mod plant;
+
+pub use cost::check_cost;
+pub use model::check_dynamics_model;
+pub use numeric::{rel_error, richardson};
+pub use plant::check_plant;
