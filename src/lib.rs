@@ -16,6 +16,7 @@ pub mod fsutil;
 pub mod model_io;
 pub mod plugins;
 pub mod simulation;
+pub mod synthetic;
 pub mod table;
 
 pub use ebpilco_api as api;

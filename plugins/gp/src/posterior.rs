@@ -5,8 +5,43 @@
 use ebpilco_api::Result;
 use faer::{Mat, MatMut, MatRef};
 
+use crate::fastexp::exp_nonpositive;
 use crate::kernel::SeArd;
 use crate::linalg;
+
+/// Whether the AVX2+FMA versions of the hot loops can run on this CPU.
+#[inline]
+fn wide_simd() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+// The hot loops compiled a second time with AVX2+FMA, chosen at run time so the
+// binary stays portable; the loops over particles then vectorise four lanes wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn predict_wide(p: &Posterior, feat: &[f64], m: usize, s: &mut Scratch) {
+    p.predict_impl(feat, m, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn backward_wide(
+    p: &Posterior,
+    g_mean: &[f64],
+    g_var: &[f64],
+    m: usize,
+    s: &mut Scratch,
+    d_feat: &mut [f64],
+) {
+    p.backward_impl(g_mean, g_var, m, s, d_feat)
+}
 
 /// One output's GP posterior.
 #[derive(Debug, Clone)]
@@ -112,6 +147,16 @@ impl Posterior {
     /// Latent mean and variance at the `m` query features `feat` (`D × cap`); results
     /// in `s.mean[..m]` and via [`Self::variance`].
     pub fn predict(&self, feat: &[f64], m: usize, s: &mut Scratch) {
+        #[cfg(target_arch = "x86_64")]
+        if wide_simd() {
+            // SAFETY: the CPU has the features `predict_wide` is compiled for.
+            return unsafe { predict_wide(self, feat, m, s) };
+        }
+        self.predict_impl(feat, m, s)
+    }
+
+    #[inline(always)]
+    fn predict_impl(&self, feat: &[f64], m: usize, s: &mut Scratch) {
         let (n, d, cap) = (self.len(), self.dim, s.cap);
         for k in 0..d {
             for p in 0..m {
@@ -132,7 +177,7 @@ impl Posterior {
             }
             let col = &mut s.k[j * cap..j * cap + m];
             for (kv, &dv) in col.iter_mut().zip(d2.iter()) {
-                *kv = self.signal_var * (-dv).exp();
+                *kv = self.signal_var * exp_nonpositive(-dv);
             }
         }
         let k_view = MatRef::from_column_major_slice_with_stride(&s.k, m, n, cap);
@@ -163,6 +208,16 @@ impl Posterior {
     /// Reverse mode of [`Self::predict`]: given `∂L/∂mean` and `∂L/∂var` per particle,
     /// adds `∂L/∂features` into `d_feat` (`D × cap`).
     pub fn backward(&self, g_mean: &[f64], g_var: &[f64], m: usize, s: &mut Scratch, d_feat: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if wide_simd() {
+            // SAFETY: the CPU has the features `backward_wide` is compiled for.
+            return unsafe { backward_wide(self, g_mean, g_var, m, s, d_feat) };
+        }
+        self.backward_impl(g_mean, g_var, m, s, d_feat)
+    }
+
+    #[inline(always)]
+    fn backward_impl(&self, g_mean: &[f64], g_var: &[f64], m: usize, s: &mut Scratch, d_feat: &mut [f64]) {
         let (n, d, cap) = (self.len(), self.dim, s.cap);
         // A clamped variance does not depend on the inputs.
         for p in 0..m {
