@@ -19,8 +19,14 @@ fn main() -> anyhow::Result<()> {
     let mut plant = UrdfPlant::new(UrdfPlantConfig::new(urdf.clone()))?;
     let spec = plant.spec();
     println!("{}: joints {:?}", urdf.display(), plant.joint_names());
-    println!("  states {:?}\n  inputs {:?} within {:?}", spec.state_names, spec.input_names, spec.input_bounds);
-    println!("  angles at {:?}, position/velocity pairs {:?}", spec.angles, spec.position_velocity);
+    println!(
+        "  states {:?}\n  inputs {:?} within {:?}",
+        spec.state_names, spec.input_names, spec.input_bounds
+    );
+    println!(
+        "  angles at {:?}, position/velocity pairs {:?}",
+        spec.angles, spec.position_velocity
+    );
 
     // Tilt every hinge a little and let it go.
     let mut x0 = plant.rest_state();

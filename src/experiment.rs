@@ -3,7 +3,9 @@
 use std::path::Path;
 
 use ebpilco_api::config::{self, ConfigError};
-use ebpilco_api::{DynamicsModel, Plant};
+use ebpilco_api::{Cost, DynamicsModel, Plant, RolloutSettings, Stage, TrajectoryOptimizer};
+
+use crate::success::SuccessCriterion;
 use serde::{Deserialize, Serialize};
 
 /// A whole experiment file. Every table is a plugin chosen by its `type` key.
@@ -14,22 +16,87 @@ use serde::{Deserialize, Serialize};
 /// pole_length = 0.5
 /// ```
 ///
-/// Unknown tables and keys are errors; so is a missing `type`. Later stages of the
-/// pipeline (model, policy, costs, stages) add their tables here.
+/// Unknown tables and keys are errors; so is a missing `type`. An algorithm is the
+/// list of `[[stages]]`; every trial of every stage is one rollout on the plant.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentConfig {
+    /// Seed of the run (`--seed` overrides it). Every random draw derives from it.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
     /// The system being controlled.
     pub plant: Box<dyn Plant>,
     /// The dynamics model learned from the plant's data (or a known model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<Box<dyn DynamicsModel>>,
+    /// The trajectory optimiser (iLQR) for stages that plan, and for `ebpilco plan`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer: Option<Box<dyn TrajectoryOptimizer>>,
+    /// The cost the trajectory optimiser minimises.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cost: Option<Box<dyn Cost>>,
+    /// The cost every trial is scored with (the paper: the PILCO tip-distance cost).
+    #[serde(default = "default_report_cost")]
+    pub report_cost: Box<dyn Cost>,
+    /// Horizon, measurement noise and initial-state distribution of every trial.
+    #[serde(default)]
+    pub rollout: RolloutSettings,
+    /// When a trial counts as solving the task.
+    #[serde(default)]
+    pub success: SuccessCriterion,
+    /// The algorithm: its stages in order.
+    #[serde(default)]
+    pub stages: Vec<Box<dyn Stage>>,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// The paper's reporting cost, by name so that this crate needs no costs-crate type.
+fn default_report_cost() -> Box<dyn Cost> {
+    serde_json::from_str(r#"{"type":"PilcoTipCost"}"#).expect("PilcoTipCost is registered")
 }
 
 impl ExperimentConfig {
-    /// Loads and validates the experiment file at `path`.
+    /// Loads the experiment file at `path` and checks it as a whole ([`Self::check`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        config::load(path)
+        let cfg: Self = config::load(path)?;
+        cfg.check().map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            line: None,
+            table: String::new(),
+            key: None,
+            message: e.to_string(),
+        })?;
+        Ok(cfg)
+    }
+
+    /// Checks what no single table can: the horizon against the plant's `dt`, the
+    /// costs and the success criterion against the spec, and that every stage has
+    /// the model, optimiser and cost it needs. Returns nothing; errors name the
+    /// table.
+    pub fn check(&self) -> ebpilco_api::Result<()> {
+        let spec = self.plant.spec();
+        self.rollout.check(spec.dt, spec.state_dim())?;
+        self.success.check(&spec)?;
+        self.report_cost
+            .check(&spec)
+            .map_err(|e| ebpilco_api::Error::invalid("report_cost", e.to_string()))?;
+        if let Some(c) = &self.cost {
+            c.check(&spec)
+                .map_err(|e| ebpilco_api::Error::invalid("cost", e.to_string()))?;
+        }
+        for (i, stage) in self.stages.iter().enumerate() {
+            stage
+                .check(
+                    self.model.is_some(),
+                    self.optimizer.is_some(),
+                    self.cost.is_some(),
+                )
+                .map_err(|e| ebpilco_api::Error::invalid(format!("[[stages]] #{}", i + 1), e.to_string()))?;
+        }
+        Ok(())
     }
 
     /// The config with every default filled in, as TOML.

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ebpilco::fsutil::write_atomic;
+use ebpilco::progress::ProgressLine;
+use ebpilco::runner::Runner;
 use ebpilco::table::{Table, parse_vector};
 use ebpilco::{ExperimentConfig, ModelTable, PlantTable, bench, model_io, plugins, simulation};
 
@@ -43,6 +45,31 @@ enum Command {
         /// Also print an example table for each.
         #[arg(long)]
         examples: bool,
+    },
+    /// Run an experiment: every trial of every stage, results written as each ends.
+    Run {
+        /// Experiment config.
+        config: PathBuf,
+        /// Seed (default: the config's `seed`).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder (default: runs/<config name>-seed<seed>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted run in the output folder after its last complete trial.
+        #[arg(long)]
+        resume: bool,
+        /// Stop after this many trials in all (as if interrupted there).
+        #[arg(long)]
+        max_trials: Option<usize>,
+    },
+    /// Run the config's trajectory optimiser once on its model from the initial-state mean.
+    Plan {
+        /// Experiment config with `[model]`, `[optimizer]` and `[cost]`.
+        config: PathBuf,
+        /// Plan CSV (default: plan.csv); the gains go beside it (`<name>-gains.csv`).
+        #[arg(long, default_value = "plan.csv")]
+        out: PathBuf,
     },
     /// Fit a dynamics model on logged transitions, or predict with a fitted one.
     #[command(subcommand)]
@@ -172,6 +199,14 @@ fn run(cli: Cli) -> Result<()> {
             bench::gp_report(&n, particles, threads, repeats)?;
             Ok(())
         }
+        Command::Run {
+            config,
+            seed,
+            out,
+            resume,
+            max_trials,
+        } => run_experiment(&config, seed, out, resume, max_trials),
+        Command::Plan { config, out } => plan(&config, &out),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
             model_predict(&model, &inputs, out.as_deref())
@@ -196,6 +231,146 @@ fn simulate(config: &Path, inputs: &Path, x0: Option<&str>, out: Option<&Path>) 
         None => std::io::stdout().write_all(csv.as_bytes())?,
     }
     Ok(())
+}
+
+fn run_experiment(
+    config: &Path,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+    resume: bool,
+    max_trials: Option<usize>,
+) -> Result<()> {
+    let mut cfg = ExperimentConfig::load(config)?;
+    if let Some(seed) = seed {
+        cfg.seed = seed;
+    }
+    let stem = config
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "run".into());
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)));
+    let seed = cfg.seed;
+    let mut runner = Runner::new(cfg, &out).with_context(|| format!("checking {}", config.display()))?;
+    let mut progress = ProgressLine::new();
+    let result = runner.run(resume, max_trials, &mut progress);
+    progress.finish();
+    let summary = result.with_context(|| {
+        format!(
+            "running {} (results so far in {})",
+            config.display(),
+            out.display()
+        )
+    })?;
+    println!(
+        "{} seed {seed}: {} trial(s) in {}",
+        config.display(),
+        summary.trials.len(),
+        out.display()
+    );
+    println!(
+        "{:>5}  {:<20} {:>12} {:>8} {:>10}",
+        "trial", "stage", "PILCO cost", "success", "seconds"
+    );
+    for t in &summary.trials {
+        println!(
+            "{:>5}  {:<20} {:>12.4} {:>8} {:>10.2}",
+            t.trial,
+            t.stage,
+            t.cost,
+            if t.success { "yes" } else { "no" },
+            t.seconds
+        );
+    }
+    println!("total {:.2} s", summary.seconds);
+    Ok(())
+}
+
+fn plan(config: &Path, out: &Path) -> Result<()> {
+    let cfg = ExperimentConfig::load(config)?;
+    let spec = cfg.plant.spec();
+    let (Some(model), Some(optimizer), Some(cost)) = (&cfg.model, &cfg.optimizer, &cfg.cost) else {
+        bail!(
+            "{}: plan needs [model], [optimizer] and [cost] tables",
+            config.display()
+        );
+    };
+    if model.spec().is_none() {
+        bail!(
+            "{}: the [model] has not been fitted; plan needs a known model (e.g. type = \"CartPoleOde\")",
+            config.display()
+        );
+    }
+    let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let start = std::time::Instant::now();
+    let plan = optimizer.optimize(
+        model.as_ref(),
+        cost.as_ref(),
+        &x0,
+        steps,
+        None,
+        &mut ebpilco::api::observer::Silent,
+    )?;
+    let seconds = start.elapsed().as_secs_f64();
+    let mut header = vec!["t".to_string()];
+    header.extend(spec.state_names.iter().cloned());
+    header.extend(spec.input_names.iter().cloned());
+    let mut csv = header.join(",") + "\n";
+    for (t, x) in plan.states.iter().enumerate() {
+        let mut cells: Vec<String> = vec![format!("{}", (t as f64 * spec.dt * 1e9).round() / 1e9)];
+        cells.extend(x.iter().map(|v| v.to_string()));
+        match plan.inputs.get(t) {
+            Some(u) => cells.extend(u.iter().map(|v| v.to_string())),
+            None => cells.extend(std::iter::repeat_n(String::new(), spec.input_dim())),
+        }
+        csv.push_str(&(cells.join(",") + "\n"));
+    }
+    write_atomic(out, csv.as_bytes())?;
+    let mut gheader = vec!["t".to_string()];
+    for u in &spec.input_names {
+        gheader.push(format!("k_{u}"));
+        gheader.extend(spec.state_names.iter().map(|x| format!("K_{u}_{x}")));
+    }
+    let nx = spec.state_dim();
+    let rows = (0..plan.steps())
+        .map(|t| {
+            let mut row = vec![(t as f64 * spec.dt * 1e9).round() / 1e9];
+            for i in 0..spec.input_dim() {
+                row.push(plan.feedforward[t][i]);
+                row.extend(&plan.gains[t][i * nx..(i + 1) * nx]);
+            }
+            row
+        })
+        .collect();
+    let gains_path = gains_path(out);
+    write_atomic(
+        &gains_path,
+        Table {
+            header: gheader,
+            rows,
+        }
+        .to_csv()
+        .as_bytes(),
+    )?;
+    let success = cfg.success.evaluate(&plan.states, spec.dt);
+    println!(
+        "{} iterations ({}), {seconds:.3} s; nominal trajectory {} the success criterion",
+        plan.cost_history.len().saturating_sub(1),
+        plan.stop,
+        if success { "meets" } else { "does not meet" }
+    );
+    println!("plan: {}, gains: {}", out.display(), gains_path.display());
+    println!("cost: {}", plan.cost());
+    Ok(())
+}
+
+/// `plan.csv` → `plan-gains.csv`.
+fn gains_path(plan: &Path) -> PathBuf {
+    let stem = plan
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "plan".into());
+    plan.with_file_name(format!("{stem}-gains.csv"))
 }
 
 fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {

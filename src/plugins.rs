@@ -9,6 +9,26 @@ use ebpilco_api::registry::registered;
 
 use crate::experiment::PlantTable;
 
+/// A document with one table named after its plugin kind (the table name is taken
+/// from the first key, whatever it is).
+#[derive(serde::Deserialize)]
+#[serde(bound = "Box<T>: serde::de::DeserializeOwned")]
+struct Only<T: ?Sized> {
+    #[serde(
+        alias = "plant",
+        alias = "model",
+        alias = "cost",
+        alias = "optimizer",
+        alias = "policy"
+    )]
+    #[allow(dead_code)]
+    stage: Box<T>,
+}
+
+fn first_error<T: serde::de::DeserializeOwned>(src: &str) -> Option<String> {
+    toml::from_str::<T>(src).err().map(|e| e.message().to_string())
+}
+
 /// Just a `[model]` table.
 #[derive(serde::Deserialize)]
 struct ModelOnly {
@@ -17,7 +37,7 @@ struct ModelOnly {
 }
 
 /// The config table each plugin kind lives in.
-pub const KINDS: &[&str] = &["plant", "model"];
+pub const KINDS: &[&str] = &["plant", "model", "cost", "optimizer", "policy", "stage"];
 
 /// A human-readable list of every registered plugin, grouped by kind; with
 /// `examples`, each followed by its example table.
@@ -49,6 +69,12 @@ pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
     match info.kind {
         "plant" => config::from_toml_str::<PlantTable>(&src, file).map(|_| ()),
         "model" => config::from_toml_str::<ModelOnly>(&src, file).map(|_| ()),
+        "cost" => config::from_toml_str::<Only<dyn ebpilco_api::Cost>>(&src, file).map(|_| ()),
+        "optimizer" => {
+            config::from_toml_str::<Only<dyn ebpilco_api::TrajectoryOptimizer>>(&src, file).map(|_| ())
+        }
+        "policy" => config::from_toml_str::<Only<dyn ebpilco_api::Policy>>(&src, file).map(|_| ()),
+        "stage" => config::from_toml_str::<Only<dyn ebpilco_api::Stage>>(&src, file).map(|_| ()),
         other => Err(ConfigError {
             file: file.into(),
             line: None,
@@ -67,12 +93,12 @@ pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
 pub fn typetag_names(kind: &str) -> Vec<String> {
     let src = format!("[{kind}]\ntype = \"no-such-type\"\n");
     let message = match kind {
-        "plant" => toml::from_str::<PlantTable>(&src)
-            .err()
-            .map(|e| e.message().to_string()),
-        "model" => toml::from_str::<ModelOnly>(&src)
-            .err()
-            .map(|e| e.message().to_string()),
+        "plant" => first_error::<PlantTable>(&src),
+        "model" => first_error::<ModelOnly>(&src),
+        "cost" => first_error::<Only<dyn ebpilco_api::Cost>>(&src),
+        "optimizer" => first_error::<Only<dyn ebpilco_api::TrajectoryOptimizer>>(&src),
+        "policy" => first_error::<Only<dyn ebpilco_api::Policy>>(&src),
+        "stage" => first_error::<Only<dyn ebpilco_api::Stage>>(&src),
         _ => None,
     }
     .unwrap_or_default();

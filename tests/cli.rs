@@ -195,28 +195,76 @@ fn model_fit_then_predict_from_csv_files() {
     );
     let model = dir.path().join("model.json");
     let text = stdout(&ebpilco(&[
-        "model", "fit", cfg.to_str().unwrap(), "--data", csv.to_str().unwrap(), "--out", model.to_str().unwrap(),
+        "model",
+        "fit",
+        cfg.to_str().unwrap(),
+        "--data",
+        csv.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
     ]));
-    assert!(text.contains("delta p_dot:") && text.contains("delta theta_dot:"), "{text}");
+    assert!(
+        text.contains("delta p_dot:") && text.contains("delta theta_dot:"),
+        "{text}"
+    );
     assert!(text.contains("lengthscale[sin(theta)]"), "{text}");
-    let x = write(dir.path(), "x.csv", "p,p_dot,theta,theta_dot,u\n0,0,0.1,0,1\n0.2,-0.5,3.0,1.0,-4\n");
-    let p = stdout(&ebpilco(&["model", "predict", model.to_str().unwrap(), "--inputs", x.to_str().unwrap()]));
+    let x = write(
+        dir.path(),
+        "x.csv",
+        "p,p_dot,theta,theta_dot,u\n0,0,0.1,0,1\n0.2,-0.5,3.0,1.0,-4\n",
+    );
+    let p = stdout(&ebpilco(&[
+        "model",
+        "predict",
+        model.to_str().unwrap(),
+        "--inputs",
+        x.to_str().unwrap(),
+    ]));
     let lines: Vec<&str> = p.lines().collect();
-    assert_eq!(lines[0], "mean_p,var_p,mean_p_dot,var_p_dot,mean_theta,var_theta,mean_theta_dot,var_theta_dot");
+    assert_eq!(
+        lines[0],
+        "mean_p,var_p,mean_p_dot,var_p_dot,mean_theta,var_theta,mean_theta_dot,var_theta_dot"
+    );
     assert_eq!(lines.len(), 3);
     let row: Vec<f64> = lines[1].split(',').map(|v| v.parse().unwrap()).collect();
     assert!(row.iter().all(|v| v.is_finite()) && row[3] > 0.0, "{row:?}");
     // Bad inputs: wrong header, a model file that is not a model, a data file with a NaN.
     let bad = write(dir.path(), "bad.csv", "p,p_dot,theta,u\n0,0,0,0\n");
-    let err = stderr(&ebpilco(&["model", "predict", model.to_str().unwrap(), "--inputs", bad.to_str().unwrap()]));
+    let err = stderr(&ebpilco(&[
+        "model",
+        "predict",
+        model.to_str().unwrap(),
+        "--inputs",
+        bad.to_str().unwrap(),
+    ]));
     assert!(err.contains("bad.csv:1: header is `p,p_dot,theta,u`"), "{err}");
-    let err = stderr(&ebpilco(&["model", "predict", cfg.to_str().unwrap(), "--inputs", x.to_str().unwrap()]));
-    assert!(err.contains("gp.toml:1:") && err.contains("not a fitted model"), "{err}");
+    let err = stderr(&ebpilco(&[
+        "model",
+        "predict",
+        cfg.to_str().unwrap(),
+        "--inputs",
+        x.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("gp.toml:1:") && err.contains("not a fitted model"),
+        "{err}"
+    );
     let mut rows = table.to_csv();
     rows.push_str("0,0,0,0,NaN,0,0,0,0\n");
     let nan = write(dir.path(), "nan.csv", &rows);
-    let err = stderr(&ebpilco(&["model", "fit", cfg.to_str().unwrap(), "--data", nan.to_str().unwrap(), "--out", "/dev/null"]));
-    assert!(err.contains("nan.csv:62: column `u`: NaN is not a finite number"), "{err}");
+    let err = stderr(&ebpilco(&[
+        "model",
+        "fit",
+        cfg.to_str().unwrap(),
+        "--data",
+        nan.to_str().unwrap(),
+        "--out",
+        "/dev/null",
+    ]));
+    assert!(
+        err.contains("nan.csv:62: column `u`: NaN is not a finite number"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -229,8 +277,18 @@ fn fixed_hyperparameters_come_from_the_config() {
          lengthscales = [1.0, 2.0, 3.0, 1.0, 1.0, 4.0]\nsignal_std = 0.5\nnoise_std = 0.01\n",
     );
     let text = stdout(&ebpilco(&["check", cfg.to_str().unwrap()]));
-    assert!(text.contains("train = false") && text.contains("signal_std = 0.5"), "{text}");
-    let bad = write(dir.path(), "bad.toml", "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n");
+    assert!(
+        text.contains("train = false") && text.contains("signal_std = 0.5"),
+        "{text}"
+    );
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n",
+    );
     let err = stderr(&ebpilco(&["check", bad.to_str().unwrap()]));
-    assert!(err.contains("table [model]") && err.contains("train = false needs lengthscales"), "{err}");
+    assert!(
+        err.contains("table [model]") && err.contains("train = false needs lengthscales"),
+        "{err}"
+    );
 }

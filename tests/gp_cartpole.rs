@@ -63,11 +63,29 @@ fn subset_of_data_keeps_fewer_points_at_nearly_the_same_accuracy() {
     // point of one 3 s rollout (it kept 60/60 there too), so this uses four rollouts.
     let (train, test) = (data(4, 3), data(1, 4));
     let (exact, _) = fit(GpConfig::default(), &train);
-    let (sod, kept) = fit(GpConfig { sod: Some(Sod::default()), ..Default::default() }, &train);
+    let (sod, kept) = fit(
+        GpConfig {
+            sod: Some(Sod::default()),
+            ..Default::default()
+        },
+        &train,
+    );
     let (e, s) = (velocity_rmse(&exact, &test), velocity_rmse(&sod, &test));
-    println!("{} points: SoD kept {kept:?}; RMSE exact {e:.4?}, SoD {s:.4?}", train.len());
-    assert!(kept.iter().all(|&k| k < train.len()), "kept {kept:?} of {}", train.len());
+    println!(
+        "{} points: SoD kept {kept:?}; RMSE exact {e:.4?}, SoD {s:.4?}",
+        train.len()
+    );
+    assert!(
+        kept.iter().all(|&k| k < train.len()),
+        "kept {kept:?} of {}",
+        train.len()
+    );
     for k in 0..2 {
-        assert!(s[k] <= 1.2 * e[k], "velocity {k}: SoD {:.4} vs exact {:.4}", s[k], e[k]);
+        assert!(
+            s[k] <= 1.2 * e[k],
+            "velocity {k}: SoD {:.4} vs exact {:.4}",
+            s[k],
+            e[k]
+        );
     }
 }

@@ -26,8 +26,12 @@ pub mod model;
 pub mod observer;
 pub mod optim;
 pub mod plant;
+pub mod policy;
 pub mod registry;
+pub mod rollout;
 pub mod spec;
+pub mod squash;
+pub mod stage;
 pub mod testing;
 pub mod trajectory;
 
@@ -36,8 +40,11 @@ pub use error::{Error, Result};
 pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
 pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};
+pub use policy::Policy;
 pub use registry::PluginInfo;
+pub use rollout::{Rollout, RolloutSettings};
 pub use spec::{Bounds, PositionVelocity, SystemSpec};
+pub use stage::{Shared, Stage, TrialContext, TrialOutput};
 pub use trajectory::{Plan, TrajectoryOptimizer};
 
 /// Re-exported so that [`register_plugin!`] works in crates that do not depend on

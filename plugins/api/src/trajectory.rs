@@ -66,6 +66,11 @@ pub trait TrajectoryOptimizer: std::fmt::Debug + Send + Sync {
     /// The inverse of [`Self::squash`], for applied values strictly inside the bounds.
     fn unsquash(&self, applied: f64, lower: f64, upper: f64) -> f64;
 
+    /// Whether [`Self::squash`] is a real squashing (not the identity).
+    fn squashes(&self) -> bool {
+        (self.squash(0.5, -1.0, 1.0) - 0.5).abs() > 1e-12
+    }
+
     /// A boxed copy.
     fn clone_optimizer(&self) -> Box<dyn TrajectoryOptimizer>;
 }

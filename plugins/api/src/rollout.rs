@@ -1,0 +1,119 @@
+//! Closed-loop rollouts on a plant with measurement noise, shared by every stage.
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::plant::Plant;
+
+/// What happened on the plant during one trial.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Rollout {
+    /// True states `x_0 … x_T` (`T + 1` rows).
+    pub true_states: Vec<Vec<f64>>,
+    /// Measured states: true states plus measurement noise (what the learner sees).
+    pub measured: Vec<Vec<f64>>,
+    /// Applied inputs `u_0 … u_{T−1}`.
+    pub inputs: Vec<Vec<f64>>,
+}
+
+/// How rollouts on the plant are run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RolloutSettings {
+    /// Length of a trial in seconds (a multiple of the plant's `dt`).
+    pub horizon: f64,
+    /// Std of the Gaussian noise added to every measured state entry.
+    pub noise_std: f64,
+    /// Mean of the initial state (default: the plant's rest state).
+    pub x0_mean: Option<Vec<f64>>,
+    /// Variance of each initial-state entry (the reference: 1e-4).
+    pub x0_var: f64,
+}
+
+impl Default for RolloutSettings {
+    fn default() -> Self {
+        RolloutSettings {
+            horizon: 3.0,
+            noise_std: 0.01,
+            x0_mean: None,
+            x0_var: 1e-4,
+        }
+    }
+}
+
+impl RolloutSettings {
+    /// Checks the settings against a plant's sample time and state dimension, and
+    /// returns the number of control steps.
+    pub fn check(&self, dt: f64, nx: usize) -> Result<usize> {
+        let steps = (self.horizon / dt).round();
+        if !(self.horizon.is_finite() && self.horizon > 0.0)
+            || (steps * dt - self.horizon).abs() > 1e-9 * self.horizon.max(1.0)
+        {
+            return Err(Error::invalid(
+                "rollout.horizon",
+                format!(
+                    "must be a positive multiple of the plant's dt = {dt} s, got {}",
+                    self.horizon
+                ),
+            ));
+        }
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(Error::invalid(
+                "rollout.noise_std",
+                format!("must be a non-negative number, got {}", self.noise_std),
+            ));
+        }
+        if !(self.x0_var.is_finite() && self.x0_var >= 0.0) {
+            return Err(Error::invalid(
+                "rollout.x0_var",
+                format!("must be a non-negative number, got {}", self.x0_var),
+            ));
+        }
+        if let Some(m) = &self.x0_mean {
+            crate::error::check_vector("rollout.x0_mean", m, nx)?;
+        }
+        Ok(steps as usize)
+    }
+
+    /// The initial-state mean for a plant whose rest state is `rest`.
+    pub fn mean(&self, rest: &[f64]) -> Vec<f64> {
+        self.x0_mean.clone().unwrap_or_else(|| rest.to_vec())
+    }
+}
+
+/// Draws `x0 ~ N(mean, var·I)`.
+pub fn sample_x0(mean: &[f64], var: f64, rng: &mut impl Rng) -> Vec<f64> {
+    let normal = Normal::new(0.0, var.sqrt()).expect("finite non-negative std");
+    mean.iter().map(|m| m + normal.sample(rng)).collect()
+}
+
+/// Runs `steps` control steps on `plant` from `x0`: at each step the controller sees
+/// the measured state (true state plus `N(0, noise_std²)` per entry) and the step
+/// index, and returns the input to apply.
+pub fn closed_loop<R: Rng>(
+    plant: &mut dyn Plant,
+    x0: &[f64],
+    steps: usize,
+    noise_std: f64,
+    rng: &mut R,
+    mut controller: impl FnMut(&[f64], usize, &mut R) -> Result<Vec<f64>>,
+) -> Result<Rollout> {
+    let normal = Normal::new(0.0, noise_std).map_err(|e| Error::invalid("noise_std", e.to_string()))?;
+    let measure = |x: &[f64], rng: &mut R| -> Vec<f64> { x.iter().map(|v| v + normal.sample(rng)).collect() };
+    plant.reset(x0)?;
+    let mut out = Rollout::default();
+    let mut x = plant.state();
+    for t in 0..steps {
+        let y = measure(&x, rng);
+        let u = controller(&y, t, rng)?;
+        out.true_states.push(x);
+        out.measured.push(y);
+        x = plant.step(&u)?;
+        out.inputs.push(u);
+    }
+    out.measured.push(measure(&x, rng));
+    out.true_states.push(x);
+    Ok(out)
+}

@@ -1,0 +1,96 @@
+//! The [`Stage`] trait: one phase of a learning algorithm, and what it sees.
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::cost::Cost;
+use crate::error::Result;
+use crate::model::{DynamicsModel, Transitions};
+use crate::observer::Observer;
+use crate::plant::Plant;
+use crate::policy::Policy;
+use crate::rollout::{Rollout, RolloutSettings};
+use crate::spec::SystemSpec;
+use crate::trajectory::{Plan, TrajectoryOptimizer};
+
+/// State that stages hand to each other across trials (and that a resumed run
+/// restores): the last trajectory plan, the learned policy.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Shared {
+    /// The last plan a trajectory optimiser made (for policy pretraining).
+    pub last_plan: Option<Plan>,
+    /// The learned policy, once a stage has one.
+    pub policy: Option<Box<dyn Policy>>,
+}
+
+/// Everything a stage may use for one trial.
+pub struct TrialContext<'a> {
+    /// Global trial index (0 for the first trial of the run).
+    pub trial: usize,
+    /// The plant's spec.
+    pub spec: &'a SystemSpec,
+    /// The plant ("the real system").
+    pub plant: &'a mut dyn Plant,
+    /// The dynamics model, if the experiment has one.
+    pub model: Option<&'a mut dyn DynamicsModel>,
+    /// The trajectory optimiser, if the experiment has one.
+    pub optimizer: Option<&'a dyn TrajectoryOptimizer>,
+    /// The trajectory-optimisation cost, if the experiment has one.
+    pub cost: Option<&'a dyn Cost>,
+    /// Every transition observed so far (measured states).
+    pub data: &'a Transitions,
+    /// How to run rollouts.
+    pub rollout: &'a RolloutSettings,
+    /// Control steps per trial.
+    pub steps: usize,
+    /// The trial's random stream (derived from the seed and the trial index, so a
+    /// resumed run draws the same numbers).
+    pub rng: &'a mut ChaCha8Rng,
+    /// Progress reports.
+    pub observer: &'a mut dyn Observer,
+    /// State handed between stages.
+    pub shared: &'a mut Shared,
+}
+
+/// What a stage did in one trial.
+#[derive(Debug, Clone, Default)]
+pub struct TrialOutput {
+    /// The rollout on the plant.
+    pub rollout: Rollout,
+    /// The policy that was applied, to be saved with the trial.
+    pub policy: Option<Box<dyn Policy>>,
+    /// Seconds spent fitting the model.
+    pub fit_seconds: f64,
+    /// Seconds spent optimising (plans, policies).
+    pub optimize_seconds: f64,
+    /// Seconds spent on the plant.
+    pub rollout_seconds: f64,
+    /// Stage-specific numbers for the trial's metrics (e.g. the exploration noise).
+    pub details: Vec<(String, f64)>,
+}
+
+/// One phase of an algorithm that interacts with the plant for some trials. An
+/// algorithm is a list of stages in the config (`[[stages]] type = "..."`).
+///
+/// Stages are plugins and carry their own state across trials (serialised with them,
+/// so a resumed run continues where it stopped).
+#[typetag::serde(tag = "type")]
+pub trait Stage: std::fmt::Debug + Send + Sync {
+    /// How many trials the stage runs.
+    fn trials(&self) -> usize;
+
+    /// Checks, before any work starts, that the experiment has what the stage needs.
+    fn check(&self, has_model: bool, has_optimizer: bool, has_cost: bool) -> Result<()>;
+
+    /// Runs one trial.
+    fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput>;
+
+    /// A boxed copy, internal state included.
+    fn clone_stage(&self) -> Box<dyn Stage>;
+}
+
+impl Clone for Box<dyn Stage> {
+    fn clone(&self) -> Self {
+        self.clone_stage()
+    }
+}

@@ -1,0 +1,339 @@
+//! The experiment runner: runs the stages of an [`ExperimentConfig`] trial by trial,
+//! scores every trial, and writes everything about it to the run folder as soon as
+//! the trial ends (atomically), so an interrupted run loses at most the trial in
+//! progress and `--resume` continues from disk with the same result.
+//!
+//! Run folder:
+//! ```text
+//! config.toml              the resolved config (seed included)
+//! summary.json             {"seed", "config", "seconds", "trials": [...]}, rewritten after each trial
+//! trial_003/trajectory.csv t, true states, measured states (measured_*), inputs (blank on the last row)
+//! trial_003/rollout.json   the same, bit-exact, for --resume
+//! trial_003/metrics.json   cost, success, timings, stage details, seed
+//! trial_003/policy.json    the policy applied (if any)
+//! trial_003/model.json     the model as fitted for this trial (if any)
+//! trial_003/state.json     every stage's state and the shared state after the trial
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use ebpilco_api::{
+    Cost, DynamicsModel, Error, Observer, Result, Rollout, Shared, Stage, SystemSpec, TrajectoryOptimizer,
+    Transitions, TrialContext, TrialOutput,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::experiment::ExperimentConfig;
+use crate::fsutil::write_atomic;
+use crate::table::Table;
+
+/// One trial's entry in `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialSummary {
+    /// Global trial index.
+    pub trial: usize,
+    /// The stage's type name.
+    pub stage: String,
+    /// Cumulative reporting cost over the trial's true states.
+    pub cost: f64,
+    /// Whether the trial met the success criterion.
+    pub success: bool,
+    /// Wall-clock seconds: model fit + optimisation + rollout.
+    pub seconds: f64,
+    /// Seconds fitting the model.
+    pub fit_seconds: f64,
+    /// Seconds optimising.
+    pub optimize_seconds: f64,
+    /// Seconds on the plant.
+    pub rollout_seconds: f64,
+    /// Stage-specific numbers.
+    #[serde(default)]
+    pub details: Vec<(String, f64)>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    /// The run's seed.
+    pub seed: u64,
+    /// The resolved config.
+    pub config: serde_json::Value,
+    /// Wall-clock seconds of all trials so far.
+    pub seconds: f64,
+    /// Every finished trial.
+    pub trials: Vec<TrialSummary>,
+}
+
+/// What `state.json` holds: enough to continue after the trial.
+#[derive(Debug, Serialize, Deserialize)]
+struct RunState {
+    stages: Vec<Box<dyn Stage>>,
+    shared: Shared,
+}
+
+/// A configured experiment, ready to run into a folder.
+pub struct Runner {
+    config: ExperimentConfig,
+    spec: SystemSpec,
+    steps: usize,
+    out: PathBuf,
+}
+
+/// The trial's random stream: the seed, and the trial index as the ChaCha stream, so
+/// any trial draws the same numbers whether or not the run was resumed.
+pub fn trial_rng(seed: u64, trial: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(trial as u64);
+    rng
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn json<T: Serialize + ?Sized>(value: &T) -> Result<String> {
+    serde_json::to_string_pretty(value).map_err(|e| Error::invalid("serialising run output", e.to_string()))
+}
+
+impl Runner {
+    /// A runner for `config` (checked) writing into `out`.
+    pub fn new(config: ExperimentConfig, out: &Path) -> Result<Self> {
+        config.check()?;
+        let spec = config.plant.spec();
+        let steps = config.rollout.check(spec.dt, spec.state_dim())?;
+        Ok(Runner {
+            config,
+            spec,
+            steps,
+            out: out.to_path_buf(),
+        })
+    }
+
+    /// Total trials of all stages.
+    pub fn total_trials(&self) -> usize {
+        self.config.stages.iter().map(|s| s.trials()).sum()
+    }
+
+    fn trial_dir(&self, trial: usize) -> PathBuf {
+        self.out.join(format!("trial_{trial:03}"))
+    }
+
+    /// Runs the experiment. With `resume`, continues after the last complete trial in
+    /// the folder (which must hold a run of the same config and seed). Stops after
+    /// `max_trials` trials in all when given (as if interrupted there).
+    pub fn run(
+        &mut self,
+        resume: bool,
+        max_trials: Option<usize>,
+        observer: &mut dyn Observer,
+    ) -> Result<Summary> {
+        std::fs::create_dir_all(&self.out).map_err(io(&self.out))?;
+        let config_toml =
+            toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
+        let config_json =
+            serde_json::to_value(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
+        let mut summary = Summary {
+            seed: self.config.seed,
+            config: config_json,
+            seconds: 0.0,
+            trials: Vec::new(),
+        };
+        let mut data = Transitions::default();
+        let mut shared = Shared::default();
+        let mut stages: Vec<Box<dyn Stage>> = self.config.stages.clone();
+        let mut next = 0;
+        if resume {
+            next = self.restore(&mut summary, &mut data, &mut shared, &mut stages)?;
+            observer.message(&format!("resuming after {next} complete trial(s)"));
+        } else {
+            write_atomic(&self.out.join("config.toml"), config_toml.as_bytes())?;
+        }
+        let total = self.total_trials();
+        let limit = max_trials.unwrap_or(total).min(total);
+        let mut trial = 0;
+        for s in 0..stages.len() {
+            for _ in 0..stages[s].trials() {
+                if trial >= next && trial < limit {
+                    let name = ebpilco_api::registry::type_name_of(stages[s].as_ref());
+                    observer.message(&format!("trial {} of {total}: {name}", trial + 1));
+                    let mut rng = trial_rng(self.config.seed, trial);
+                    let output = {
+                        let ctx = TrialContext {
+                            trial,
+                            spec: &self.spec,
+                            plant: self.config.plant.as_mut(),
+                            // Explicit casts: the trait objects' lifetimes shorten to the
+                            // context's only by coercion, which `Option` does not do.
+                            model: self
+                                .config
+                                .model
+                                .as_mut()
+                                .map(|m| m.as_mut() as &mut dyn DynamicsModel),
+                            optimizer: self
+                                .config
+                                .optimizer
+                                .as_ref()
+                                .map(|o| o.as_ref() as &dyn TrajectoryOptimizer),
+                            cost: self.config.cost.as_ref().map(|c| c.as_ref() as &dyn Cost),
+                            data: &data,
+                            rollout: &self.config.rollout,
+                            steps: self.steps,
+                            rng: &mut rng,
+                            observer,
+                            shared: &mut shared,
+                        };
+                        stages[s].run_trial(ctx)?
+                    };
+                    let entry = self.record(trial, &name, &output)?;
+                    data.push_trajectory(&output.rollout.measured, &output.rollout.inputs);
+                    let state = RunState {
+                        stages: stages.clone(),
+                        shared: shared.clone(),
+                    };
+                    write_atomic(
+                        &self.trial_dir(trial).join("state.json"),
+                        json(&state)?.as_bytes(),
+                    )?;
+                    summary.seconds += entry.seconds;
+                    summary.trials.push(entry);
+                    write_atomic(&self.out.join("summary.json"), json(&summary)?.as_bytes())?;
+                }
+                trial += 1;
+            }
+        }
+        Ok(summary)
+    }
+
+    /// Scores a trial and writes its files (all but `state.json`).
+    fn record(&self, trial: usize, stage: &str, out: &TrialOutput) -> Result<TrialSummary> {
+        let dir = self.trial_dir(trial);
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let r = &out.rollout;
+        let nu = self.spec.input_dim();
+        let cost: f64 = r
+            .true_states
+            .iter()
+            .enumerate()
+            .map(|(t, x)| {
+                self.config
+                    .report_cost
+                    .value(x, r.inputs.get(t).map_or(&vec![0.0; nu][..], |u| u))
+            })
+            .sum();
+        let success = self.config.success.evaluate(&r.true_states, self.spec.dt);
+        let entry = TrialSummary {
+            trial,
+            stage: stage.to_string(),
+            cost,
+            success,
+            seconds: out.fit_seconds + out.optimize_seconds + out.rollout_seconds,
+            fit_seconds: out.fit_seconds,
+            optimize_seconds: out.optimize_seconds,
+            rollout_seconds: out.rollout_seconds,
+            details: out.details.clone(),
+        };
+        write_atomic(
+            &dir.join("trajectory.csv"),
+            trajectory_csv(&self.spec, r).as_bytes(),
+        )?;
+        write_atomic(&dir.join("rollout.json"), json(r)?.as_bytes())?;
+        let metrics = serde_json::json!({ "seed": self.config.seed, "metrics": &entry });
+        write_atomic(&dir.join("metrics.json"), json(&metrics)?.as_bytes())?;
+        if let Some(p) = &out.policy {
+            write_atomic(&dir.join("policy.json"), json(p)?.as_bytes())?;
+        }
+        if let Some(m) = self.config.model.as_deref().filter(|m| m.spec().is_some()) {
+            write_atomic(&dir.join("model.json"), json(m)?.as_bytes())?;
+        }
+        Ok(entry)
+    }
+
+    /// Reads back every complete trial; returns how many there are.
+    fn restore(
+        &mut self,
+        summary: &mut Summary,
+        data: &mut Transitions,
+        shared: &mut Shared,
+        stages: &mut Vec<Box<dyn Stage>>,
+    ) -> Result<usize> {
+        let read = |path: PathBuf| std::fs::read_to_string(&path).map_err(io(&path));
+        let mut done = 0;
+        while self.trial_dir(done).join("state.json").exists() {
+            done += 1;
+        }
+        if done == 0 {
+            return Ok(0);
+        }
+        let previous: Summary = serde_json::from_str(&read(self.out.join("summary.json"))?)
+            .map_err(|e| Error::invalid("summary.json", e.to_string()))?;
+        if previous.seed != self.config.seed || previous.config != summary.config {
+            return Err(Error::invalid(
+                self.out.display().to_string(),
+                "holds a run of another config or seed; resume needs the same ones",
+            ));
+        }
+        for t in 0..done {
+            let r: Rollout = serde_json::from_str(&read(self.trial_dir(t).join("rollout.json"))?)
+                .map_err(|e| Error::invalid(format!("trial {t} rollout.json"), e.to_string()))?;
+            data.push_trajectory(&r.measured, &r.inputs);
+        }
+        summary.trials = previous.trials.into_iter().take(done).collect();
+        summary.seconds = summary.trials.iter().map(|t| t.seconds).sum();
+        let last = self.trial_dir(done - 1);
+        let state: RunState = serde_json::from_str(&read(last.join("state.json"))?)
+            .map_err(|e| Error::invalid("state.json", e.to_string()))?;
+        *stages = state.stages;
+        *shared = state.shared;
+        let model_file = last.join("model.json");
+        if model_file.exists() {
+            let model: Box<dyn DynamicsModel> = serde_json::from_str(&read(model_file)?)
+                .map_err(|e| Error::invalid("model.json", e.to_string()))?;
+            self.config.model = Some(model);
+        }
+        Ok(done)
+    }
+}
+
+/// `t, <states>, measured_<states>, <inputs>`; the last row has no inputs.
+fn trajectory_csv(spec: &SystemSpec, r: &Rollout) -> String {
+    let mut header = vec!["t".to_string()];
+    header.extend(spec.state_names.iter().cloned());
+    header.extend(spec.state_names.iter().map(|s| format!("measured_{s}")));
+    header.extend(spec.input_names.iter().cloned());
+    let rows: Vec<Vec<f64>> = (0..r.true_states.len())
+        .map(|t| {
+            let time = (t as f64 * spec.dt * 1e9).round() / 1e9;
+            let mut row = vec![time];
+            row.extend(&r.true_states[t]);
+            row.extend(&r.measured[t]);
+            if let Some(u) = r.inputs.get(t) {
+                row.extend(u);
+            }
+            row
+        })
+        .collect();
+    let mut text = Table {
+        header,
+        rows: rows.clone(),
+    }
+    .to_csv();
+    // The final state has no input: leave those cells empty.
+    if r.inputs.len() < r.true_states.len() {
+        let blanks = ",".repeat(spec.input_dim());
+        if let Some(stripped) = text.strip_suffix('\n') {
+            text = format!("{stripped}{blanks}\n");
+        }
+    }
+    text
+}
+
+/// Wall-clock seconds since `start`.
+pub fn since(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64()
+}

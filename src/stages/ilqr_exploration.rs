@@ -1,0 +1,213 @@
+//! GP-iLQR exploration: the paper's Algorithm 1.
+
+use std::time::Instant;
+
+use ebpilco_api::rollout::{closed_loop, sample_x0};
+use ebpilco_api::{Error, PluginInfo, Policy, Result, Stage, TrialContext, TrialOutput, register_plugin};
+use ebpilco_policies::TimeVaryingLinear;
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// Each trial: fit the model on all data; plan with iLQR on it from the initial-state
+/// mean (the first plan from random controls, later ones from zero controls, as the
+/// paper); roll the plan out on the plant with feedback compensation
+/// `g = v*_t + K_t(x̂ − x*_t)`, `ŝ = s(g)`, and variance-adaptive noise: with
+/// `σ²_tot` the model's total predicted variance at `(x̂, ŝ)`,
+/// `σ² = σ²_tot + exp(−a (σ²_tot − b))`, `ũ ~ N(ŝ, σ²)` clipped to the bounds less
+/// `clip_margin`.
+///
+/// The decay `a` is lowered (× `decay_factor`) after a trial whose mean `σ²_tot` fell
+/// below the previous trial's, so exploration shrinks as the model grows confident.
+/// The paper gives no values for `a` and `b`; the defaults (a = 2, b = 1) give an
+/// input-noise std of about 2.7 N at first, tending to 1 N as `a` falls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IlqrExploration {
+    /// Number of trials.
+    pub trials: usize,
+    /// Noise decay `a` (current value: it falls as the stage runs).
+    pub decay: f64,
+    /// Variance offset `b`.
+    pub offset: f64,
+    /// Factor applied to `a` when the model's variance falls.
+    pub decay_factor: f64,
+    /// Inject the variance-adaptive noise (false: feedback compensation only).
+    pub noise: bool,
+    /// Distance kept from each input bound when clipping the noisy input.
+    pub clip_margin: f64,
+    /// Start the first plan from random controls (later plans start from zero).
+    pub random_first: bool,
+    /// Seconds the plan extends beyond the trial. A finite-horizon plan stops
+    /// stabilising in its last steps (its gains there see only the weak terminal
+    /// cost); planning past the trial's end keeps a stabilising feedback law for the
+    /// whole trial. The paper does not say how it handles the horizon end.
+    pub plan_margin: f64,
+    /// Plans made so far (state).
+    pub plans_made: usize,
+    /// Mean total model variance of the previous trial (state).
+    pub last_mean_variance: Option<f64>,
+}
+
+impl Default for IlqrExploration {
+    fn default() -> Self {
+        IlqrExploration {
+            trials: 5,
+            decay: 2.0,
+            offset: 1.0,
+            decay_factor: 0.5,
+            noise: true,
+            clip_margin: 1e-3,
+            random_first: true,
+            plan_margin: 0.5,
+            plans_made: 0,
+            last_mean_variance: None,
+        }
+    }
+}
+
+#[typetag::serde]
+impl Stage for IlqrExploration {
+    fn trials(&self) -> usize {
+        self.trials
+    }
+
+    fn check(&self, model: bool, optimizer: bool, cost: bool) -> Result<()> {
+        let missing: Vec<&str> = [(model, "[model]"), (optimizer, "[optimizer]"), (cost, "[cost]")]
+            .into_iter()
+            .filter(|(has, _)| !has)
+            .map(|(_, t)| t)
+            .collect();
+        if !missing.is_empty() {
+            return Err(Error::invalid(
+                "IlqrExploration",
+                format!("needs {} in the config", missing.join(", ")),
+            ));
+        }
+        if self.trials == 0
+            || !(self.decay >= 0.0
+                && self.decay_factor > 0.0
+                && self.decay_factor <= 1.0
+                && self.clip_margin >= 0.0
+                && self.plan_margin >= 0.0)
+        {
+            return Err(Error::invalid(
+                "IlqrExploration",
+                "needs trials ≥ 1, decay ≥ 0, 0 < decay_factor ≤ 1, clip_margin ≥ 0 and plan_margin ≥ 0",
+            ));
+        }
+        Ok(())
+    }
+
+    fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {
+        let missing = || Error::invalid("IlqrExploration", "needs [model], [optimizer] and [cost]");
+        let model = ctx.model.ok_or_else(missing)?;
+        let (optimizer, cost) = (ctx.optimizer.ok_or_else(missing)?, ctx.cost.ok_or_else(missing)?);
+        let spec = ctx.spec;
+        let bounds = &spec.input_bounds;
+
+        let start = Instant::now();
+        model.fit(spec, ctx.data, ctx.observer)?;
+        let fit_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
+        let plan_steps = ctx.steps + (self.plan_margin / spec.dt).round() as usize;
+        let initial: Option<Vec<Vec<f64>>> = (self.plans_made == 0 && self.random_first).then(|| {
+            (0..plan_steps)
+                .map(|_| {
+                    bounds
+                        .iter()
+                        .map(|b| ctx.rng.random_range(b.lower..b.upper))
+                        .collect()
+                })
+                .collect()
+        });
+        let plan = optimizer.optimize(
+            &*model,
+            cost,
+            &x_mean,
+            plan_steps,
+            initial.as_deref(),
+            ctx.observer,
+        )?;
+        let optimize_seconds = start.elapsed().as_secs_f64();
+        let policy = TimeVaryingLinear::from_plan(&plan, bounds, optimizer.squashes())?;
+
+        let start = Instant::now();
+        let (nx, nu) = (spec.state_dim(), spec.input_dim());
+        let mut tape = model.new_tape(1)?;
+        let (mut mean, mut var) = (vec![0.0; nx], vec![0.0; nx]);
+        let (mut variance_sum, mut noise_std_sum) = (0.0, 0.0);
+        let (decay, offset, noise, margin) = (self.decay, self.offset, self.noise, self.clip_margin);
+        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng);
+        let rollout = closed_loop(
+            ctx.plant,
+            &x0,
+            ctx.steps,
+            ctx.rollout.noise_std,
+            ctx.rng,
+            |y, t, rng| {
+                let mut g = vec![0.0; nu];
+                policy.raw(y, t, &mut g)?;
+                let s: Vec<f64> = g
+                    .iter()
+                    .zip(bounds)
+                    .map(|(v, b)| optimizer.squash(*v, b.lower, b.upper))
+                    .collect();
+                model.predict(y, &s, &mut tape, &mut mean, &mut var)?;
+                let total: f64 = var.iter().sum();
+                let sigma2 = total + (-decay * (total - offset)).exp();
+                variance_sum += total;
+                noise_std_sum += sigma2.sqrt();
+                Ok(s.iter()
+                    .zip(bounds)
+                    .map(|(si, b)| {
+                        let eps: f64 = StandardNormal.sample(rng);
+                        let u = if noise { si + sigma2.sqrt() * eps } else { *si };
+                        u.clamp(b.lower + margin, b.upper - margin)
+                    })
+                    .collect())
+            },
+        )?;
+        let rollout_seconds = start.elapsed().as_secs_f64();
+
+        let mean_variance = variance_sum / ctx.steps as f64;
+        let details = vec![
+            ("plan_cost".to_string(), plan.cost()),
+            (
+                "plan_iterations".to_string(),
+                (plan.cost_history.len().saturating_sub(1)) as f64,
+            ),
+            ("mean_model_variance".to_string(), mean_variance),
+            ("mean_noise_std".to_string(), noise_std_sum / ctx.steps as f64),
+            ("noise_decay".to_string(), self.decay),
+        ];
+        if self.last_mean_variance.is_some_and(|prev| mean_variance < prev) {
+            self.decay *= self.decay_factor;
+        }
+        self.last_mean_variance = Some(mean_variance);
+        self.plans_made += 1;
+        ctx.shared.last_plan = Some(plan);
+        let policy: Box<dyn Policy> = Box::new(policy);
+        Ok(TrialOutput {
+            rollout,
+            policy: Some(policy),
+            fit_seconds,
+            optimize_seconds,
+            rollout_seconds,
+            details,
+        })
+    }
+
+    fn clone_stage(&self) -> Box<dyn Stage> {
+        Box::new(self.clone())
+    }
+}
+
+register_plugin!(PluginInfo {
+    kind: "stage",
+    name: "IlqrExploration",
+    summary: "GP-iLQR (paper, Algorithm 1): fit, plan with iLQR on the model, roll out with feedback and variance-adaptive noise",
+    example: "type = \"IlqrExploration\"\ntrials = 5\ndecay = 2.0\noffset = 1.0\ndecay_factor = 0.5\n",
+});

@@ -1,0 +1,181 @@
+//! The experiment runner end to end: iLQR on the true model, GP-iLQR with kill and
+//! resume, and configs rejected before any work starts.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn ebpilco(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ebpilco"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout.clone()).unwrap()
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn ilqr_on_the_true_model_swings_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.csv");
+    let text = ok(&ebpilco(&[
+        "plan",
+        "models/cartpole/ilqr-true-model.toml",
+        "--out",
+        plan.to_str().unwrap(),
+    ]));
+    println!("{text}");
+    assert!(
+        text.contains("nominal trajectory meets the success criterion"),
+        "{text}"
+    );
+    let cost: f64 = text
+        .lines()
+        .last()
+        .unwrap()
+        .strip_prefix("cost: ")
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(cost.is_finite() && cost < 10.0, "{cost}");
+    let rows: Vec<String> = std::fs::read_to_string(&plan)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(rows[0], "t,p,p_dot,theta,theta_dot,u");
+    assert_eq!(rows.len(), 1 + 61);
+    assert!(
+        rows[61].starts_with("3,") && rows[61].ends_with(','),
+        "{}",
+        rows[61]
+    );
+    let gains = std::fs::read_to_string(dir.path().join("plan-gains.csv")).unwrap();
+    assert!(
+        gains.starts_with("t,k_u,K_u_p,K_u_p_dot,K_u_theta,K_u_theta_dot\n"),
+        "{gains}"
+    );
+    assert_eq!(gains.lines().count(), 1 + 60);
+}
+
+/// Kills a GP-iLQR run once three trials are on disk, resumes it, and compares with
+/// an uninterrupted run of the same seed: every later trial must be identical.
+#[test]
+fn a_killed_run_resumes_to_the_same_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let (full, killed) = (dir.path().join("full"), dir.path().join("killed"));
+    ok(&ebpilco(&[
+        "run",
+        "models/cartpole/gp-ilqr.toml",
+        "--seed",
+        "3",
+        "--out",
+        full.to_str().unwrap(),
+    ]));
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ebpilco"))
+        .args([
+            "run",
+            "models/cartpole/gp-ilqr.toml",
+            "--seed",
+            "3",
+            "--out",
+            killed.to_str().unwrap(),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !killed.join("trial_002/state.json").exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the run never finished trial 3"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let done = summary(&killed)["trials"].as_array().unwrap().len();
+    assert!((3..6).contains(&done), "killed after {done} trials");
+
+    let text = ok(&ebpilco(&[
+        "run",
+        "models/cartpole/gp-ilqr.toml",
+        "--seed",
+        "3",
+        "--out",
+        killed.to_str().unwrap(),
+        "--resume",
+    ]));
+    assert!(text.contains("6 trial(s)"), "{text}");
+    let (a, b) = (summary(&full), summary(&killed));
+    assert_eq!(a["seed"], 3);
+    for t in 0..6 {
+        for key in ["trial", "stage", "cost", "success"] {
+            assert_eq!(a["trials"][t][key], b["trials"][t][key], "trial {t} {key}");
+        }
+        let name = format!("trial_{t:03}/rollout.json");
+        assert_eq!(
+            std::fs::read_to_string(full.join(&name)).unwrap(),
+            std::fs::read_to_string(killed.join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+    // Every trial's files are there, and the trajectory has one row per state.
+    let csv = std::fs::read_to_string(full.join("trial_005/trajectory.csv")).unwrap();
+    assert!(
+        csv.starts_with("t,p,p_dot,theta,theta_dot,measured_p,"),
+        "{}",
+        &csv[..80]
+    );
+    assert_eq!(csv.lines().count(), 62);
+    for f in ["metrics.json", "policy.json", "model.json", "state.json"] {
+        assert!(full.join("trial_005").join(f).exists(), "{f}");
+    }
+    assert!(!full.join("trial_000/policy.json").exists());
+}
+
+#[test]
+fn bad_experiment_configs_fail_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/gp-ilqr.toml"))
+            .unwrap();
+    let cases = [
+        (base.replace("type = \"RandomExploration\"", "type = \"RandomWalk\""), "unknown variant `RandomWalk`"),
+        (
+            base.replace("[model]\ntype = \"SpeedIntegrationGp\"", "[unused]\ntype = \"x\""),
+            "unknown field `unused`",
+        ),
+        (
+            base.replace("[model]\ntype = \"SpeedIntegrationGp\"   # one GP per velocity change, positions integrated\n", ""),
+            "IlqrExploration: needs [model] in the config",
+        ),
+        (base.replace("horizon = 3.0", "horizon = 3.01"), "rollout.horizon: must be a positive multiple"),
+        (base.replace("noise_std = 0.01", "noise_std = -0.01"), "rollout.noise_std: must be a non-negative"),
+    ];
+    for (i, (text, expected)) in cases.iter().enumerate() {
+        assert_ne!(text, &base, "case {i} did not change the config");
+        let cfg = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&cfg, text).unwrap();
+        let out_dir = dir.path().join(format!("out{i}"));
+        let out = ebpilco(&["run", cfg.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(expected), "case {i}: {err}");
+        assert!(!out_dir.exists(), "case {i}: work started");
+    }
+}
