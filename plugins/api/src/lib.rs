@@ -22,6 +22,7 @@
 pub mod config;
 pub mod cost;
 pub mod error;
+pub mod fastexp;
 pub mod model;
 pub mod observer;
 pub mod optim;
@@ -40,7 +41,7 @@ pub use error::{Error, Result};
 pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
 pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};
-pub use policy::Policy;
+pub use policy::{Dropout, Policy};
 pub use registry::PluginInfo;
 pub use rollout::{Rollout, RolloutSettings};
 pub use spec::{Bounds, PositionVelocity, SystemSpec};

@@ -14,7 +14,6 @@
 
 pub mod config;
 pub mod ensemble;
-pub mod fastexp;
 pub mod features;
 pub mod fit;
 mod full_state;

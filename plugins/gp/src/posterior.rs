@@ -5,9 +5,9 @@
 use ebpilco_api::Result;
 use faer::{Mat, MatMut, MatRef};
 
-use crate::fastexp::exp_nonpositive;
 use crate::kernel::SeArd;
 use crate::linalg;
+use ebpilco_api::fastexp::exp_nonpositive;
 
 /// Whether the AVX2+FMA versions of the hot loops can run on this CPU.
 #[inline]

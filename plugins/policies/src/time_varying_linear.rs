@@ -1,7 +1,7 @@
 //! The time-varying linear controller of an iLQR plan.
 
-use ebpilco_api::squash::squash;
-use ebpilco_api::{Bounds, Error, Plan, PluginInfo, Policy, Result, register_plugin};
+use ebpilco_api::squash::squash_with_derivatives;
+use ebpilco_api::{Bounds, Dropout, Error, Plan, PluginInfo, Policy, Result, Tape, register_plugin};
 use serde::{Deserialize, Serialize};
 
 /// `u_t = s(v*_t + K_t (x_t − x*_t))`: the paper's feedback compensation around an
@@ -66,12 +66,118 @@ impl TimeVaryingLinear {
     }
 }
 
+/// Buffers of a batched evaluation: the step and `∂u/∂v` per particle and input.
+#[derive(Debug)]
+struct TvlTape {
+    t: usize,
+    m: usize,
+    slope: Vec<f64>,
+}
+
+impl TimeVaryingLinear {
+    /// The applied input for raw input `v` and its derivative `∂u/∂v`.
+    fn output(&self, v: f64, b: &Bounds) -> (f64, f64) {
+        if self.squash {
+            let (s, ds, _) = squash_with_derivatives(v, b);
+            (s, ds)
+        } else if v < b.lower || v > b.upper {
+            (b.clamp(v), 0.0)
+        } else {
+            (v, 1.0)
+        }
+    }
+}
+
+/// Trainable parameters: the nominal raw inputs `v*_t` (so the kit can check the
+/// gradient; pretraining and MC-PILCO use the RBF policy).
 #[typetag::serde]
 impl Policy for TimeVaryingLinear {
     fn act(&self, x: &[f64], t: usize, u: &mut [f64]) -> Result<()> {
         self.raw(x, t, u)?;
         for (ui, b) in u.iter_mut().zip(&self.bounds) {
-            *ui = if self.squash { squash(*ui, b) } else { b.clamp(*ui) };
+            *ui = self.output(*ui, b).0;
+        }
+        Ok(())
+    }
+
+    fn parameters(&self) -> Vec<f64> {
+        self.raw_inputs.concat()
+    }
+
+    fn set_parameters(&mut self, theta: &[f64]) -> Result<()> {
+        let nu = self.bounds.len();
+        if theta.len() != self.raw_inputs.len() * nu {
+            return Err(Error::Dimension {
+                what: "TimeVaryingLinear parameters".into(),
+                expected: self.raw_inputs.len() * nu,
+                got: theta.len(),
+            });
+        }
+        for (row, chunk) in self.raw_inputs.iter_mut().zip(theta.chunks(nu)) {
+            row.copy_from_slice(chunk);
+        }
+        Ok(())
+    }
+
+    fn new_tape(&self, particles: usize) -> Result<Tape> {
+        Ok(Box::new(TvlTape {
+            t: 0,
+            m: 0,
+            slope: vec![0.0; particles * self.bounds.len()],
+        }))
+    }
+
+    fn act_batch(
+        &self,
+        x: &[f64],
+        t: usize,
+        _dropout: Option<Dropout<'_>>,
+        tape: &mut Tape,
+        u: &mut [f64],
+    ) -> Result<()> {
+        let tp = tape
+            .downcast_mut::<TvlTape>()
+            .ok_or_else(|| Error::invalid("TimeVaryingLinear", "foreign tape"))?;
+        let (nu, nx) = (self.bounds.len(), self.states[0].len());
+        let m = x.len() / nx;
+        if x.len() != m * nx || u.len() != m * nu || m * nu > tp.slope.len() {
+            return Err(Error::invalid(
+                "TimeVaryingLinear::act_batch",
+                "batch shapes do not match the tape",
+            ));
+        }
+        (tp.t, tp.m) = (t.min(self.raw_inputs.len() - 1), m);
+        for q in 0..m {
+            self.raw(&x[q * nx..(q + 1) * nx], t, &mut u[q * nu..(q + 1) * nu])?;
+            for k in 0..nu {
+                let (out, slope) = self.output(u[q * nu + k], &self.bounds[k]);
+                u[q * nu + k] = out;
+                tp.slope[q * nu + k] = slope;
+            }
+        }
+        Ok(())
+    }
+
+    fn backward(&self, tape: &mut Tape, d_u: &[f64], d_x: &mut [f64], d_theta: &mut [f64]) -> Result<()> {
+        let tp = tape
+            .downcast_mut::<TvlTape>()
+            .ok_or_else(|| Error::invalid("TimeVaryingLinear", "foreign tape"))?;
+        let (nu, nx, t) = (self.bounds.len(), self.states[0].len(), tp.t);
+        if d_u.len() != tp.m * nu || d_x.len() != tp.m * nx || d_theta.len() != self.raw_inputs.len() * nu {
+            return Err(Error::invalid(
+                "TimeVaryingLinear::backward",
+                "slice lengths do not match the last act_batch",
+            ));
+        }
+        let k = &self.gains[t];
+        for q in 0..tp.m {
+            for i in 0..nu {
+                let dv = d_u[q * nu + i] * tp.slope[q * nu + i];
+                d_theta[t * nu + i] += dv;
+                for j in 0..nx {
+                    d_x[q * nx + j] += k[i * nx + j] * dv;
+                }
+            }
         }
         Ok(())
     }

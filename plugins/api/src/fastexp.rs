@@ -1,4 +1,5 @@
-//! A vectorisable `exp` for the kernel's non-positive exponents.
+//! A vectorisable `exp` for the non-positive exponents of Gaussian kernels and basis
+//! functions (GP kernels, RBF policies).
 //!
 //! The kernel matrix of a batched prediction needs `M·N` exponentials per GP (144 000
 //! at N = 360), and the scalar libm `exp` took a third of the prediction time. This
