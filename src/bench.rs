@@ -215,3 +215,126 @@ pub fn gp_report(
     }
     Ok(rows)
 }
+
+/// One row of `ebpilco bench step`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepBenchRow {
+    /// Training points offered to each GP.
+    pub n: usize,
+    /// Points kept per GP (fewer with subset of data).
+    pub kept: Vec<usize>,
+    /// Subset of data on or off.
+    pub sod: bool,
+    /// Threads (particle blocks in parallel).
+    pub threads: usize,
+    /// Median seconds of one optimisation step (forward + backward + Adam).
+    pub step_s: f64,
+    /// Median seconds of the dominant products alone over the rollout (both GPs, T − 1 steps).
+    pub gemm_s: f64,
+}
+
+/// Runs `ebpilco bench step`: one MC-PILCO optimisation step (400 particles, 60 steps,
+/// both GPs of the cart-pole speed-integration model, RBF policy with 200 basis
+/// functions) per case.
+pub fn step_report(
+    ns: &[usize],
+    sod: &[bool],
+    threads: &[usize],
+    repeats: usize,
+) -> Result<Vec<StepBenchRow>, Error> {
+    use ebpilco_api::observer::Silent;
+    use ebpilco_api::{DynamicsModel, Policy};
+
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    println!(
+        "MC-PILCO optimisation step: 400 particles × 60 steps, cart-pole speed-integration GP, RBF policy (200), {cores} cores, {repeats} repeats, medians"
+    );
+    println!(
+        "{:>5} {:>5} {:>12} {:>8} {:>10} {:>14} {:>7}",
+        "N", "SoD", "kept", "threads", "step s", "K*Γ⁻¹ alone s", "ratio"
+    );
+    let cost: Box<dyn ebpilco_api::Cost> =
+        serde_json::from_str(r#"{"type":"SaturatingCost"}"#).expect("registered");
+    let mut rows = Vec::new();
+    for &n in ns {
+        for &with_sod in sod {
+            let mut plant = ebpilco_plants::CartPoleOde::default();
+            let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
+            data.states.truncate(n);
+            data.inputs.truncate(n);
+            data.next_states.truncate(n);
+            let spec = Plant::spec(&plant);
+            let config = ebpilco_gp::GpConfig {
+                sod: with_sod.then(ebpilco_gp::Sod::default),
+                ..Default::default()
+            };
+            let mut model = ebpilco_gp::SpeedIntegrationGp::new(config)?;
+            let report = model.fit(&spec, &data, &mut Silent)?;
+            let kept: Vec<usize> = report.outputs.iter().map(|o| o.points_kept).collect();
+            let mut policy = ebpilco_policies::RbfPolicy::default();
+            policy.initialize(&spec, &mut ChaCha8Rng::seed_from_u64(1))?;
+            for &t in threads {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| Error::invalid("--threads", e.to_string()))?;
+                let step = ebpilco_mcpilco::ParallelStep::new(&model, &policy, 400, 60, t)?;
+                let mut step = step;
+                let mut theta = policy.parameters();
+                let mut adam = ebpilco_api::optim::Adam::new(theta.len(), 0.01);
+                let mut rng = ChaCha8Rng::seed_from_u64(3);
+                let mut grad = vec![0.0; theta.len()];
+                let timing = time_repeats(repeats, || {
+                    pool.install(|| {
+                        step.value_and_gradient(
+                            &model,
+                            &policy,
+                            cost.as_ref(),
+                            &[0.0; 4],
+                            1e-4,
+                            0.25,
+                            &mut rng,
+                            &mut grad,
+                        )
+                        .expect("step");
+                    });
+                    adam.step(&mut theta, &grad);
+                });
+                let gemm = time_repeats(repeats.min(5), || {
+                    for &k in &kept {
+                        let g =
+                            faer::Mat::<f64>::from_fn(k, k, |i, j| 1.0 / (1.0 + (i as f64 - j as f64).abs()));
+                        let a = faer::Mat::<f64>::from_fn(400, k, |i, j| ((i + j) % 7) as f64);
+                        let mut c = faer::Mat::<f64>::zeros(400, k);
+                        for _ in 0..59 {
+                            ebpilco_gp::linalg::matmul(c.as_mut(), a.as_ref(), g.as_ref());
+                        }
+                    }
+                });
+                let row = StepBenchRow {
+                    n,
+                    kept: kept.clone(),
+                    sod: with_sod,
+                    threads: t,
+                    step_s: timing.median_s,
+                    gemm_s: gemm.median_s,
+                };
+                println!(
+                    "{:>5} {:>5} {:>12} {:>8} {:>10.4} {:>14.4} {:>7.2}",
+                    n,
+                    if with_sod { "yes" } else { "no" },
+                    format!("{:?}", kept),
+                    t,
+                    row.step_s,
+                    row.gemm_s,
+                    row.step_s / row.gemm_s
+                );
+                rows.push(row);
+            }
+        }
+    }
+    for row in &rows {
+        println!("{}", serde_json::to_string(row).expect("plain numbers"));
+    }
+    Ok(rows)
+}

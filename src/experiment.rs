@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use ebpilco_api::config::{self, ConfigError};
-use ebpilco_api::{Cost, DynamicsModel, Plant, RolloutSettings, Stage, TrajectoryOptimizer};
+use ebpilco_api::{Cost, DynamicsModel, Plant, Policy, RolloutSettings, Stage, TrajectoryOptimizer};
 
 use crate::success::SuccessCriterion;
 use serde::{Deserialize, Serialize};
@@ -29,6 +29,10 @@ pub struct ExperimentConfig {
     /// The dynamics model learned from the plant's data (or a known model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model: Option<Box<dyn DynamicsModel>>,
+    /// The policy that learning stages optimise (initialised from the seed at the
+    /// start of a run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<Box<dyn Policy>>,
     /// The trajectory optimiser (iLQR) for stages that plan, and for `ebpilco plan`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub optimizer: Option<Box<dyn TrajectoryOptimizer>>,
@@ -45,7 +49,7 @@ pub struct ExperimentConfig {
     #[serde(default)]
     pub success: SuccessCriterion,
     /// The algorithm: its stages in order.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stages: Vec<Box<dyn Stage>>,
 }
 

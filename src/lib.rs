@@ -27,6 +27,7 @@ pub use ebpilco_api as api;
 pub use ebpilco_costs as costs;
 pub use ebpilco_gp as gp;
 pub use ebpilco_ilqr as ilqr;
+pub use ebpilco_mcpilco as mcpilco;
 pub use ebpilco_plants as plants;
 pub use ebpilco_policies as policies;
 pub use ebpilco_rapier as rapier;

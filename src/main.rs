@@ -122,6 +122,21 @@ enum BenchCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// One MC-PILCO optimisation step (forward + backward + Adam) per case.
+    Step {
+        /// Training-set sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = [60usize, 120, 240, 360])]
+        n: Vec<usize>,
+        /// Only with subset of data (default: exact and SoD).
+        #[arg(long)]
+        sod: bool,
+        /// Thread counts (default: 1 and 2).
+        #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
+        threads: Vec<usize>,
+        /// Timed repeats per case.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
     /// GP prediction (+ backward) per time step for the cart-pole speed-integration
     /// model on synthetic cart-pole data, and its fit time.
     Gp {
@@ -197,6 +212,19 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("--n, --particles, --threads and --repeats must be positive");
             }
             bench::gp_report(&n, particles, threads, repeats)?;
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Step {
+            n,
+            sod,
+            threads,
+            repeats,
+        }) => {
+            if repeats == 0 || n.contains(&0) || threads.contains(&0) {
+                bail!("--n, --threads and --repeats must be positive");
+            }
+            let modes: &[bool] = if sod { &[true] } else { &[false, true] };
+            bench::step_report(&n, modes, &threads, repeats)?;
             Ok(())
         }
         Command::Run {

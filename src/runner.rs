@@ -153,6 +153,12 @@ impl Runner {
             observer.message(&format!("resuming after {next} complete trial(s)"));
         } else {
             write_atomic(&self.out.join("config.toml"), config_toml.as_bytes())?;
+            if let Some(policy) = &self.config.policy {
+                // The policy's own random stream: after every trial's.
+                let mut policy = policy.clone();
+                policy.initialize(&self.spec, &mut trial_rng(self.config.seed, usize::MAX))?;
+                shared.policy = Some(policy);
+            }
         }
         let total = self.total_trials();
         let limit = max_trials.unwrap_or(total).min(total);

@@ -165,8 +165,8 @@ fn bad_configs_name_file_line_table_and_key() {
             ":3: table [plant] key `substeps`: must be between 1 and 100000, got 0",
         ),
         (
-            "seed = 1\n[plant]\ntype = \"CartPoleOde\"\n",
-            ":1: key `seed`: unknown field `seed`",
+            "seeed = 1\n[plant]\ntype = \"CartPoleOde\"\n",
+            ":1: key `seeed`: unknown field `seeed`",
         ),
         ("[plant\ntype = 1\n", ":1:"),
     ];

@@ -179,3 +179,53 @@ fn bad_experiment_configs_fail_before_any_work() {
         assert!(!out_dir.exists(), "case {i}: work started");
     }
 }
+
+/// A short MC-PILCO run (few particles, basis functions and steps): it runs through
+/// the runner, records its files, and the optimiser lowers the particle cost.
+#[test]
+fn a_short_mc_pilco_run_improves_the_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/mc-pilco.toml"))
+            .unwrap();
+    let short = base
+        .replace("basis = 200", "basis = 30")
+        .replace(
+            "type = \"McPilcoTrials\"\ntrials = 5",
+            "type = \"McPilcoTrials\"\ntrials = 1",
+        )
+        .replace("particles = 400", "particles = 40")
+        .replace("first_steps = 2000", "first_steps = 60");
+    assert_ne!(short, base);
+    let cfg = dir.path().join("short.toml");
+    std::fs::write(&cfg, short).unwrap();
+    let out = dir.path().join("run");
+    let text = ok(&ebpilco(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(text.contains("McPilcoTrials"), "{text}");
+    let s = summary(&out);
+    let details: std::collections::HashMap<String, f64> = serde_json::from_value(serde_json::Value::Object(
+        s["trials"][1]["details"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|d| (d[0].as_str().unwrap().to_string(), d[1].clone()))
+            .collect(),
+    ))
+    .unwrap();
+    assert_eq!(details["optimization_steps"], 60.0);
+    assert!(
+        details["final_particle_cost"] < details["initial_particle_cost"],
+        "{details:?}"
+    );
+    let policy = std::fs::read_to_string(out.join("trial_001/policy.json")).unwrap();
+    assert!(
+        policy.contains("\"type\": \"RbfPolicy\"") && policy.contains("\"weights\""),
+        "{}",
+        &policy[..200]
+    );
+}

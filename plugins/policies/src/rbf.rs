@@ -2,7 +2,7 @@
 
 use ebpilco_api::squash::squash_with_derivatives;
 use ebpilco_api::{Bounds, Dropout, Error, PluginInfo, Policy, Result, SystemSpec, Tape, register_plugin};
-use rand::RngExt;
+use rand::{Rng, RngExt};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -55,16 +55,150 @@ impl Default for RbfPolicy {
     }
 }
 
-/// Buffers of one batched evaluation.
+/// Buffers of one batched evaluation. Particle-minor layouts (`row × cap`) so the
+/// loops over particles are contiguous and vectorise.
 #[derive(Debug)]
 struct RbfTape {
     cap: usize,
     m: usize,
+    /// States, `cap × nx` row-major.
     x: Vec<f64>,
+    /// Policy inputs, `D × cap`.
     z: Vec<f64>,
+    /// Activations, `basis × cap`.
     phi: Vec<f64>,
+    /// Dropout factors (0 or 1/(1−p)), `basis × cap`.
     mask: Vec<f64>,
+    /// Sums before squashing, `nu × cap`.
+    a: Vec<f64>,
+    /// `∂u/∂a`, `nu × cap`.
     slope: Vec<f64>,
+    /// `∂L/∂a`, `nu × cap`.
+    da: Vec<f64>,
+    /// `∂L/∂z`, `D × cap`.
+    dz: Vec<f64>,
+    /// Per-particle scratch.
+    work: Vec<f64>,
+}
+
+/// Runs [`forward_batch`], compiled for AVX2+FMA when the CPU has them (checked at
+/// run time, so the binary stays portable).
+fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn wide(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
+            forward_batch(p, basis, t)
+        }
+        // SAFETY: the CPU has the features `wide` is compiled for.
+        return unsafe { wide(p, basis, t) };
+    }
+    forward_batch(p, basis, t)
+}
+
+/// Runs [`backward_batch`], compiled for AVX2+FMA when the CPU has them.
+fn run_backward(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn wide(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
+            backward_batch(p, basis, t, d_theta)
+        }
+        // SAFETY: the CPU has the features `wide` is compiled for.
+        return unsafe { wide(p, basis, t, d_theta) };
+    }
+    backward_batch(p, basis, t, d_theta)
+}
+
+/// Features, activations and pre-squash sums of the `t.m` particles in `t.x`.
+#[inline(always)]
+fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
+    let (m, cap, nx, d, nu) = (t.m, t.cap, p.nx, p.dim(), p.bounds.len());
+    let (nr, na) = (p.raw.len(), p.angles.len());
+    for q in 0..m {
+        let xq = &t.x[q * nx..(q + 1) * nx];
+        for (dd, &i) in p.raw.iter().enumerate() {
+            t.z[dd * cap + q] = xq[i];
+        }
+        for (a, &i) in p.angles.iter().enumerate() {
+            let (s, c) = xq[i].sin_cos();
+            t.z[(nr + a) * cap + q] = c;
+            t.z[(nr + na + a) * cap + q] = s;
+        }
+    }
+    let mut inv_l2 = [0.0f64; 16];
+    for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
+        *v = (-2.0 * l).exp();
+    }
+    for k in 0..nu {
+        t.a[k * cap..k * cap + m].fill(0.0);
+    }
+    for i in 0..basis {
+        let d2 = &mut t.work[..m];
+        d2.fill(0.0);
+        for dd in 0..d {
+            let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
+            for (acc, &z) in d2.iter_mut().zip(&t.z[dd * cap..dd * cap + m]) {
+                let diff = z - c;
+                *acc += diff * diff * s;
+            }
+        }
+        let phi = &mut t.phi[i * cap..i * cap + m];
+        for (f, &v) in phi.iter_mut().zip(d2.iter()) {
+            *f = exp_nonpositive(-v);
+        }
+        let mask = &t.mask[i * cap..i * cap + m];
+        for k in 0..nu {
+            let w = p.weights[k * basis + i];
+            for ((a, &f), &mk) in t.a[k * cap..k * cap + m].iter_mut().zip(phi.iter()).zip(mask) {
+                *a += w * mk * f;
+            }
+        }
+    }
+}
+
+/// Reverse mode of [`forward_batch`] from `t.da`: adds into `d_theta` and writes `t.dz`.
+#[inline(always)]
+fn backward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
+    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
+    let mut inv_l2 = [0.0f64; 16];
+    for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
+        *v = (-2.0 * l).exp();
+    }
+    let (d_logl, rest) = d_theta.split_at_mut(d);
+    let (d_c, d_w) = rest.split_at_mut(basis * d);
+    t.dz[..d * cap].fill(0.0);
+    for i in 0..basis {
+        let (phi, mask) = (&t.phi[i * cap..i * cap + m], &t.mask[i * cap..i * cap + m]);
+        // h = ∂L/∂(d²_i) = −(Σ_k ∂L/∂a_k w_ki) · mask · φ
+        let h = &mut t.work[..m];
+        h.fill(0.0);
+        for k in 0..nu {
+            let w = p.weights[k * basis + i];
+            let da = &t.da[k * cap..k * cap + m];
+            let mut dw = 0.0;
+            for q in 0..m {
+                let dm = mask[q] * phi[q];
+                dw += da[q] * dm;
+                h[q] -= da[q] * w * dm;
+            }
+            d_w[k * basis + i] += dw;
+        }
+        for dd in 0..d {
+            let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
+            let (z, dz) = (&t.z[dd * cap..dd * cap + m], &mut t.dz[dd * cap..dd * cap + m]);
+            let (mut sum_e, mut sum_e_diff) = (0.0, 0.0);
+            for q in 0..m {
+                let diff = z[q] - c;
+                let e = 2.0 * h[q] * diff * s;
+                dz[q] += e;
+                sum_e += e;
+                sum_e_diff += e * diff;
+            }
+            d_c[i * d + dd] -= sum_e;
+            d_logl[dd] -= sum_e_diff;
+        }
+    }
 }
 
 impl RbfParameters {
@@ -260,7 +394,11 @@ impl Policy for RbfPolicy {
             z: vec![0.0; particles * d],
             phi: vec![0.0; particles * b],
             mask: vec![1.0; particles * b],
+            a: vec![0.0; particles * nu],
             slope: vec![0.0; particles * nu],
+            da: vec![0.0; particles * nu],
+            dz: vec![0.0; particles * d],
+            work: vec![0.0; particles],
         }))
     }
 
@@ -276,7 +414,7 @@ impl Policy for RbfPolicy {
         let t = tape
             .downcast_mut::<RbfTape>()
             .ok_or_else(|| Error::invalid("RbfPolicy", "foreign tape"))?;
-        let (nx, nu, b, d) = (p.nx, p.bounds.len(), self.basis, p.dim());
+        let (nx, nu, b) = (p.nx, p.bounds.len(), self.basis);
         let m = x.len() / nx;
         if x.len() != m * nx || u.len() != m * nu || m > t.cap {
             return Err(Error::invalid(
@@ -291,34 +429,35 @@ impl Policy for RbfPolicy {
         }
         t.m = m;
         t.x[..m * nx].copy_from_slice(x);
-        let use_mask = match dropout {
+        let cap = t.cap;
+        match dropout {
             Some(Dropout { p: prob, rng }) if prob > 0.0 => {
+                // Two Bernoulli draws per 64 random bits: keep when a 32-bit half is at
+                // or above p·2³² (exact for the schedule's 0.25 and 0.125).
                 let keep = 1.0 / (1.0 - prob);
-                for v in &mut t.mask[..m * b] {
-                    *v = if rng.random::<f64>() < prob { 0.0 } else { keep };
+                let threshold = (prob * 4_294_967_296.0) as u64;
+                for i in 0..b {
+                    for pair in t.mask[i * cap..i * cap + m].chunks_mut(2) {
+                        let r = rng.next_u64();
+                        pair[0] = if (r & 0xffff_ffff) < threshold { 0.0 } else { keep };
+                        if let Some(second) = pair.get_mut(1) {
+                            *second = if (r >> 32) < threshold { 0.0 } else { keep };
+                        }
+                    }
                 }
-                true
             }
-            _ => false,
-        };
+            _ => {
+                for i in 0..b {
+                    t.mask[i * cap..i * cap + m].fill(1.0);
+                }
+            }
+        }
+        run_forward(p, b, t);
         for q in 0..m {
-            let (z, phi) = (&mut t.z[q * d..(q + 1) * d], &mut t.phi[q * b..(q + 1) * b]);
-            let mask = use_mask.then(|| &t.mask[q * b..(q + 1) * b]);
-            Self::forward_one(
-                p,
-                &x[q * nx..(q + 1) * nx],
-                z,
-                phi,
-                mask,
-                &mut u[q * nu..(q + 1) * nu],
-            );
-            if !use_mask {
-                t.mask[q * b..(q + 1) * b].fill(1.0);
-            }
             for k in 0..nu {
-                let (s, ds, _) = squash_with_derivatives(u[q * nu + k], &p.bounds[k]);
+                let (s, ds, _) = squash_with_derivatives(t.a[k * cap + q], &p.bounds[k]);
                 u[q * nu + k] = s;
-                t.slope[q * nu + k] = ds;
+                t.slope[k * cap + q] = ds;
             }
         }
         Ok(())
@@ -330,54 +469,28 @@ impl Policy for RbfPolicy {
             .downcast_mut::<RbfTape>()
             .ok_or_else(|| Error::invalid("RbfPolicy", "foreign tape"))?;
         let (nx, nu, b, d, m) = (p.nx, p.bounds.len(), self.basis, p.dim(), t.m);
-        let (nl, nc) = (d, b * d);
-        if d_u.len() != m * nu || d_x.len() != m * nx || d_theta.len() != nl + nc + nu * b {
+        if d_u.len() != m * nu || d_x.len() != m * nx || d_theta.len() != d + b * d + nu * b {
             return Err(Error::invalid(
                 "RbfPolicy::backward",
                 "slice lengths do not match the last act_batch",
             ));
         }
-        let inv_l2: Vec<f64> = p.log_lengthscales.iter().map(|l| (-2.0 * l).exp()).collect();
-        let (d_logl, rest) = d_theta.split_at_mut(nl);
-        let (d_c, d_w) = rest.split_at_mut(nc);
-        let mut d_z = [0.0f64; 16];
+        let cap = t.cap;
         for q in 0..m {
-            let (z, phi, mask) = (
-                &t.z[q * d..(q + 1) * d],
-                &t.phi[q * b..(q + 1) * b],
-                &t.mask[q * b..(q + 1) * b],
-            );
-            let da: Vec<f64> = (0..nu).map(|k| d_u[q * nu + k] * t.slope[q * nu + k]).collect();
-            d_z[..d].fill(0.0);
-            for i in 0..b {
-                let dm = mask[i] * phi[i];
-                let mut g = 0.0; // ∂L/∂φ_i · φ_i (before the mask)
-                for k in 0..nu {
-                    d_w[k * b + i] += da[k] * dm;
-                    g += da[k] * p.weights[k * b + i];
-                }
-                // ∂L/∂(d²_i) = −g·mask·φ; d² = Σ (z − c)²/ℓ².
-                let h = -g * dm;
-                if h == 0.0 {
-                    continue;
-                }
-                let c = &p.centres[i * d..(i + 1) * d];
-                for dd in 0..d {
-                    let diff = z[dd] - c[dd];
-                    let e = 2.0 * h * diff * inv_l2[dd];
-                    d_z[dd] += e;
-                    d_c[i * d + dd] -= e;
-                    d_logl[dd] -= e * diff;
-                }
+            for k in 0..nu {
+                t.da[k * cap + q] = d_u[q * nu + k] * t.slope[k * cap + q];
             }
-            let (nr, na) = (p.raw.len(), p.angles.len());
+        }
+        run_backward(p, b, t, d_theta);
+        let (nr, na) = (p.raw.len(), p.angles.len());
+        for q in 0..m {
             let xq = &t.x[q * nx..(q + 1) * nx];
             for (dd, &i) in p.raw.iter().enumerate() {
-                d_x[q * nx + i] += d_z[dd];
+                d_x[q * nx + i] += t.dz[dd * cap + q];
             }
             for (a, &i) in p.angles.iter().enumerate() {
                 let (s, c) = xq[i].sin_cos();
-                d_x[q * nx + i] += -s * d_z[nr + a] + c * d_z[nr + na + a];
+                d_x[q * nx + i] += -s * t.dz[(nr + a) * cap + q] + c * t.dz[(nr + na + a) * cap + q];
             }
         }
         Ok(())

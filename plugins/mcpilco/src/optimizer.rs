@@ -1,0 +1,282 @@
+//! The MC-PILCO policy optimiser: Adam on the particle estimate of the expected
+//! cumulative cost, with the reference's stopping and schedule.
+
+use ebpilco_api::optim::Adam;
+use ebpilco_api::{Cost, DynamicsModel, Error, Observer, Policy, Progress, Result, SystemSpec};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::parallel::ParallelStep;
+
+/// Settings of MC-PILCO's policy optimisation (the reference's defaults).
+///
+/// Monitoring signal (reference): with `d_k = J_k − J_{k−1}`,
+/// `E1 ← α E1 + (1−α) d`, `E2 ← α (E2 + (1−α)(d − E1_prev)²)`,
+/// `R ← α R + (1−α) E1 / √E2`. After `min_step` steps, when the last `n_s` values of
+/// `|R|` are all below the threshold (starting at `σ_s`), the learning rate halves
+/// (down to `lr_min`), the threshold halves (down to 0.01), the dropout falls by
+/// `dropout_reduction`, Adam restarts, and `min_step` moves `n_s` ahead; once the
+/// learning rate is at `lr_min` the next trigger ends the optimisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct McPilco {
+    /// Particles `M`.
+    pub particles: usize,
+    /// Initial learning rate.
+    pub lr: f64,
+    /// Smallest learning rate.
+    pub lr_min: f64,
+    /// Optimisation steps of the first MC-PILCO trial.
+    pub first_steps: usize,
+    /// Optimisation steps of later trials.
+    pub steps: usize,
+    /// Initial dropout probability of the policy's basis functions.
+    pub dropout: f64,
+    /// Dropout reduction at each schedule trigger.
+    pub dropout_reduction: f64,
+    /// Filter constant `α` of the monitoring signal.
+    pub alpha: f64,
+    /// Initial threshold `σ_s` on `|R|`.
+    pub threshold: f64,
+    /// Window `n_s` of the monitoring test.
+    pub window: usize,
+    /// Steps before the first schedule trigger.
+    pub min_step: usize,
+    /// Particle blocks evaluated in parallel (each with its own random stream, so
+    /// results depend on this number, not on the machine's core count).
+    pub blocks: usize,
+}
+
+impl Default for McPilco {
+    fn default() -> Self {
+        McPilco {
+            particles: 400,
+            lr: 0.01,
+            lr_min: 0.0025,
+            first_steps: 2000,
+            steps: 4000,
+            dropout: 0.25,
+            dropout_reduction: 0.125,
+            alpha: 0.99,
+            threshold: 0.08,
+            window: 200,
+            min_step: 200,
+            blocks: 1,
+        }
+    }
+}
+
+/// What one policy optimisation did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct OptimizationReport {
+    /// Optimisation steps done.
+    pub steps: usize,
+    /// `(J, Σ_t std)` per step.
+    pub costs: Vec<(f64, f64)>,
+    /// Why it stopped.
+    pub stop: String,
+    /// Times the policy was re-initialised after NaN costs.
+    pub reinitializations: usize,
+}
+
+/// Retries of a NaN cost with fresh noise before the policy is re-initialised.
+const NAN_RETRIES: usize = 10;
+
+impl McPilco {
+    /// Checks the settings.
+    pub fn check(&self) -> Result<()> {
+        let ok = self.particles > 0
+            && self.lr > 0.0
+            && self.lr_min > 0.0
+            && self.lr_min <= self.lr
+            && (0.0..1.0).contains(&self.dropout)
+            && self.dropout_reduction >= 0.0
+            && self.alpha > 0.0
+            && self.alpha < 1.0
+            && self.threshold > 0.0
+            && self.window > 0
+            && self.blocks > 0;
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "McPilco",
+                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1",
+            ))
+        }
+    }
+
+    /// One forward pass with up to [`NAN_RETRIES`] fresh draws until the cost is finite.
+    #[allow(clippy::too_many_arguments)]
+    fn finite_forward(
+        rollout: &mut ParallelStep,
+        model: &dyn DynamicsModel,
+        policy: &dyn Policy,
+        cost: &dyn Cost,
+        x0_mean: &[f64],
+        x0_var: f64,
+        p: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Option<(f64, f64)>> {
+        for _ in 0..NAN_RETRIES {
+            let (j, s) = rollout.value(model, policy, cost, x0_mean, x0_var, p, rng)?;
+            if j.is_finite() {
+                return Ok(Some((j, s)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Forward and backward with up to [`NAN_RETRIES`] fresh draws until the cost is finite.
+    #[allow(clippy::too_many_arguments)]
+    fn finite_value_and_gradient(
+        rollout: &mut ParallelStep,
+        model: &dyn DynamicsModel,
+        policy: &dyn Policy,
+        cost: &dyn Cost,
+        x0_mean: &[f64],
+        x0_var: f64,
+        p: f64,
+        rng: &mut ChaCha8Rng,
+        grad: &mut [f64],
+    ) -> Result<Option<(f64, f64)>> {
+        for _ in 0..NAN_RETRIES {
+            let (j, s) = rollout.value_and_gradient(model, policy, cost, x0_mean, x0_var, p, rng, grad)?;
+            if j.is_finite() && grad.iter().all(|g| g.is_finite()) {
+                return Ok(Some((j, s)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Optimises `policy` (initialised) on `model` for `steps` states from
+    /// `x0 ~ N(x0_mean, x0_var·I)` under `cost`; `first` selects `first_steps`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn optimize(
+        &self,
+        policy: &mut dyn Policy,
+        model: &dyn DynamicsModel,
+        cost: &dyn Cost,
+        spec: &SystemSpec,
+        x0_mean: &[f64],
+        x0_var: f64,
+        horizon_steps: usize,
+        first: bool,
+        rng: &mut ChaCha8Rng,
+        observer: &mut dyn Observer,
+    ) -> Result<OptimizationReport> {
+        self.check()?;
+        let budget = if first { self.first_steps } else { self.steps };
+        let mut rollout = ParallelStep::new(model, &*policy, self.particles, horizon_steps, self.blocks)?;
+        let mut report = OptimizationReport::default();
+        let mut theta = policy.parameters();
+        let mut grad = vec![0.0; theta.len()];
+
+        // The reference's initial cost (it uses the trial's dropout despite its name).
+        let mut c_prev = f64::NAN;
+        for _ in 0..NAN_RETRIES {
+            if let Some((j, _)) = Self::finite_forward(
+                &mut rollout,
+                model,
+                &*policy,
+                cost,
+                x0_mean,
+                x0_var,
+                self.dropout,
+                rng,
+            )? {
+                c_prev = j;
+                break;
+            }
+            policy.reinitialize(spec, rng)?;
+            report.reinitializations += 1;
+        }
+        if !c_prev.is_finite() {
+            return Err(Error::Numerical {
+                what: "MC-PILCO".into(),
+                reason: "the cost stayed NaN after re-initialising".into(),
+            });
+        }
+        theta = policy.parameters();
+
+        let n_theta = theta.len();
+        let restart = |s: &Self| (s.lr, s.dropout, s.threshold, s.min_step, Adam::new(n_theta, s.lr));
+        let (mut lr, mut p, mut thr, mut min_step, mut adam) = restart(self);
+        let (mut e1, mut e2, mut r) = (0.0f64, 0.0f64, 0.0f64);
+        let mut r_hist: Vec<f64> = Vec::with_capacity(budget);
+        let mut k = 0;
+        while k < budget {
+            let Some((j, spread)) = Self::finite_value_and_gradient(
+                &mut rollout,
+                model,
+                &*policy,
+                cost,
+                x0_mean,
+                x0_var,
+                p,
+                rng,
+                &mut grad,
+            )?
+            else {
+                // NaN after every retry: re-initialise and start the schedule over (the
+                // reference keeps E2 and the previous cost).
+                policy.reinitialize(spec, rng)?;
+                report.reinitializations += 1;
+                theta = policy.parameters();
+                (lr, p, thr, min_step, adam) = restart(self);
+                e1 = 0.0;
+                r = 0.0;
+                r_hist.clear();
+                report.costs.clear();
+                k = 0;
+                if report.reinitializations > NAN_RETRIES {
+                    return Err(Error::Numerical {
+                        what: "MC-PILCO".into(),
+                        reason: "NaN costs after repeated re-initialisation".into(),
+                    });
+                }
+                continue;
+            };
+            let d = j - c_prev;
+            let e1_prev = e1;
+            e1 = self.alpha * e1 + (1.0 - self.alpha) * d;
+            e2 = self.alpha * (e2 + (1.0 - self.alpha) * (d - e1_prev).powi(2));
+            r = self.alpha * r + (1.0 - self.alpha) * e1 / e2.sqrt().max(1e-300);
+            c_prev = j;
+            adam.step(&mut theta, &grad);
+            policy.set_parameters(&theta)?;
+            report.costs.push((j, spread));
+            observer.progress(&Progress {
+                solver: "mc-pilco",
+                task: "policy",
+                iteration: k,
+                value: j,
+            });
+            // The reference's window ends one before the newest R.
+            let stale = r_hist.len() >= self.window
+                && r_hist[r_hist.len() - self.window..]
+                    .iter()
+                    .filter(|v| v.abs() < thr)
+                    .count()
+                    >= self.window;
+            r_hist.push(r);
+            if k > min_step && stale {
+                if lr > self.lr_min {
+                    lr = (lr * 0.5).max(self.lr_min);
+                    thr = (thr * 0.5).max(0.01);
+                    min_step = k + self.window;
+                    adam = Adam::new(theta.len(), lr);
+                    p = (p - self.dropout_reduction).max(0.0);
+                } else {
+                    report.steps = k + 1;
+                    report.stop = format!("converged (monitoring signal) after {} steps", k + 1);
+                    return Ok(report);
+                }
+            }
+            k += 1;
+        }
+        report.steps = budget;
+        report.stop = format!("step budget {budget} reached");
+        Ok(report)
+    }
+}

@@ -1,0 +1,132 @@
+//! The MC-PILCO stage.
+
+use std::time::Instant;
+
+use ebpilco_api::rollout::{closed_loop, sample_x0};
+use ebpilco_api::{Cost, Error, PluginInfo, Result, Stage, TrialContext, TrialOutput, register_plugin};
+use serde::{Deserialize, Serialize};
+
+use crate::optimizer::McPilco;
+
+/// Each trial: fit the model on all data, optimise the experiment's policy by
+/// MC-PILCO on it (the first trial of the stage with `first_steps`, later ones with
+/// `steps`), roll the policy out on the plant without dropout.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct McPilcoTrials {
+    /// Number of trials.
+    #[serde(default = "default_trials")]
+    pub trials: usize,
+    /// The policy optimiser's settings.
+    #[serde(default)]
+    pub optimizer: McPilco,
+    /// The cost the policy minimises (default: the MC-PILCO saturating cost).
+    #[serde(default = "default_cost")]
+    pub cost: Box<dyn Cost>,
+    /// Trials done so far (state).
+    #[serde(default)]
+    pub done: usize,
+}
+
+fn default_trials() -> usize {
+    5
+}
+
+/// By name, so the stage needs no costs-crate type.
+fn default_cost() -> Box<dyn Cost> {
+    serde_json::from_str(r#"{"type":"SaturatingCost"}"#).expect("SaturatingCost is registered")
+}
+
+#[typetag::serde]
+impl Stage for McPilcoTrials {
+    fn trials(&self) -> usize {
+        self.trials
+    }
+
+    fn check(&self, model: bool, _optimizer: bool, _cost: bool) -> Result<()> {
+        if !model {
+            return Err(Error::invalid("McPilcoTrials", "needs [model] in the config"));
+        }
+        if self.trials == 0 {
+            return Err(Error::invalid("McPilcoTrials", "trials must be at least 1"));
+        }
+        self.optimizer.check()
+    }
+
+    fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {
+        let model = ctx
+            .model
+            .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [model]"))?;
+        let policy = ctx
+            .shared
+            .policy
+            .as_mut()
+            .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [policy] in the config"))?;
+        self.cost.check(ctx.spec)?;
+
+        let start = Instant::now();
+        model.fit(ctx.spec, ctx.data, ctx.observer)?;
+        let fit_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
+        let report = self.optimizer.optimize(
+            policy.as_mut(),
+            &*model,
+            self.cost.as_ref(),
+            ctx.spec,
+            &x_mean,
+            ctx.rollout.x0_var,
+            ctx.steps,
+            self.done == 0,
+            ctx.rng,
+            ctx.observer,
+        )?;
+        let optimize_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let nu = ctx.spec.input_dim();
+        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng);
+        let applied = policy.clone();
+        let rollout = closed_loop(
+            ctx.plant,
+            &x0,
+            ctx.steps,
+            ctx.rollout.noise_std,
+            ctx.rng,
+            |y, t, _| {
+                let mut u = vec![0.0; nu];
+                applied.act(y, t, &mut u)?;
+                Ok(u)
+            },
+        )?;
+        self.done += 1;
+        let (last_j, last_std) = report.costs.last().copied().unwrap_or((f64::NAN, f64::NAN));
+        let first_j = report.costs.first().map_or(f64::NAN, |c| c.0);
+        Ok(TrialOutput {
+            rollout,
+            policy: Some(applied),
+            fit_seconds,
+            optimize_seconds,
+            rollout_seconds: start.elapsed().as_secs_f64(),
+            details: vec![
+                ("optimization_steps".into(), report.steps as f64),
+                ("initial_particle_cost".into(), first_j),
+                ("final_particle_cost".into(), last_j),
+                ("final_particle_cost_std".into(), last_std),
+                ("reinitializations".into(), report.reinitializations as f64),
+            ],
+        })
+    }
+
+    fn clone_stage(&self) -> Box<dyn Stage> {
+        Box::new(self.clone())
+    }
+}
+
+register_plugin!(PluginInfo {
+    kind: "stage",
+    name: "McPilcoTrials",
+    summary: "MC-PILCO: fit the model, optimise the policy on particle rollouts, apply it on the plant",
+    example: "type = \"McPilcoTrials\"\ntrials = 5\n\n[stages.optimizer]\nparticles = 400\nlr = 0.01\nfirst_steps = 2000\nsteps = 4000\n",
+});

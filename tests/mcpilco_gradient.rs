@@ -1,0 +1,70 @@
+//! The end-to-end gradient of MC-PILCO: dJ/dθ by one reverse pass through cost,
+//! sampling, GP model and RBF policy, against Richardson-extrapolated central
+//! differences of J with the same noise draws (same seed), dropout included.
+
+use ebpilco::api::observer::Silent;
+use ebpilco::api::testing::{rel_error, richardson};
+use ebpilco::api::{Cost, DynamicsModel, Plant, Policy};
+use ebpilco::gp::SpeedIntegrationGp;
+use ebpilco::mcpilco::ParticleRollout;
+use ebpilco::plants::CartPoleOde;
+use ebpilco::policies::RbfPolicy;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn particle_gradient_matches_finite_differences() {
+    let mut plant = CartPoleOde::default();
+    let spec = Plant::spec(&plant);
+    let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
+    let mut model = SpeedIntegrationGp::default();
+    model.fit(&spec, &data, &mut Silent).unwrap();
+    let mut policy = RbfPolicy {
+        basis: 10,
+        learned: None,
+    };
+    policy
+        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap();
+    let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap();
+    let (particles, steps, x0) = (5, 8, vec![0.0; 4]);
+    let mut rollout = ParticleRollout::new(&model, &policy, particles, steps).unwrap();
+    for dropout in [0.0, 0.25] {
+        let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
+            let mut rng = ChaCha8Rng::seed_from_u64(17);
+            rollout
+                .forward(&model, policy, cost.as_ref(), &x0, 1e-4, dropout, &mut rng)
+                .unwrap()
+                .0
+        };
+        let theta = policy.parameters();
+        j(&policy, &mut rollout);
+        let mut grad = vec![0.0; theta.len()];
+        rollout
+            .backward(&model, &policy, cost.as_ref(), &mut grad)
+            .unwrap();
+        let mut probe = policy.clone();
+        let fd: Vec<f64> = (0..theta.len())
+            .map(|k| {
+                richardson(
+                    |dz| {
+                        let mut th = theta.clone();
+                        th[k] += dz;
+                        probe.set_parameters(&th).unwrap();
+                        vec![j(&probe, &mut rollout)]
+                    },
+                    theta[k],
+                )[0]
+            })
+            .collect();
+        let e = rel_error(&grad, &fd, 1e-8);
+        println!(
+            "dropout {dropout}: |dJ/dθ| = {:.4}, relative error {e:.2e}",
+            grad.iter().map(|g| g * g).sum::<f64>().sqrt()
+        );
+        assert!(
+            e < 1e-5,
+            "dropout {dropout}: relative error {e:.2e}\nexact {grad:?}\nfd    {fd:?}"
+        );
+    }
+}
