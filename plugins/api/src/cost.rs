@@ -23,6 +23,22 @@ pub struct CostExpansion {
     pub c_ux: Vec<f64>,
 }
 
+impl CostExpansion {
+    /// The expansion of a cost that does not depend on the input: `nu` zero input
+    /// terms (none for a terminal expansion, `nu = 0`).
+    pub fn state_only(value: f64, c_x: Vec<f64>, c_xx: Vec<f64>, nu: usize) -> Self {
+        let nx = c_x.len();
+        CostExpansion {
+            value,
+            c_x,
+            c_u: vec![0.0; nu],
+            c_xx,
+            c_uu: vec![0.0; nu * nu],
+            c_ux: vec![0.0; nu * nx],
+        }
+    }
+}
+
 /// A running cost `c(x, u)`, where `u` is the input as applied to the system (after
 /// any squashing), and its terminal form `c_f(x)`.
 ///

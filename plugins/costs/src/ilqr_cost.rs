@@ -144,14 +144,7 @@ impl Cost for IlqrCost {
 
     fn expand_terminal(&self, x: &[f64], _nu: usize) -> CostExpansion {
         let (value, c_x, c_xx) = self.expand_state(x, self.terminal_scales());
-        CostExpansion {
-            value,
-            c_x,
-            c_u: Vec::new(),
-            c_xx,
-            c_uu: Vec::new(),
-            c_ux: Vec::new(),
-        }
+        CostExpansion::state_only(value, c_x, c_xx, 0)
     }
 
     fn clone_cost(&self) -> Box<dyn Cost> {

@@ -122,15 +122,7 @@ impl Cost for PilcoTipCost {
 
     fn expand(&self, x: &[f64], u: &[f64]) -> CostExpansion {
         let (value, c_x, c_xx) = self.expand_state(x);
-        let (nx, nu) = (x.len(), u.len());
-        CostExpansion {
-            value,
-            c_x,
-            c_u: vec![0.0; nu],
-            c_xx,
-            c_uu: vec![0.0; nu * nu],
-            c_ux: vec![0.0; nu * nx],
-        }
+        CostExpansion::state_only(value, c_x, c_xx, u.len())
     }
 
     fn terminal(&self, x: &[f64], _nu: usize) -> f64 {
@@ -139,14 +131,7 @@ impl Cost for PilcoTipCost {
 
     fn expand_terminal(&self, x: &[f64], _nu: usize) -> CostExpansion {
         let (value, c_x, c_xx) = self.expand_state(x);
-        CostExpansion {
-            value,
-            c_x,
-            c_u: Vec::new(),
-            c_xx,
-            c_uu: Vec::new(),
-            c_ux: Vec::new(),
-        }
+        CostExpansion::state_only(value, c_x, c_xx, 0)
     }
 
     fn clone_cost(&self) -> Box<dyn Cost> {

@@ -166,6 +166,40 @@ impl Ensemble {
         ))
     }
 
+    /// Fits one GP per state entry in `entries`, each on the change of that entry over
+    /// a transition (`next[i] − x[i]`, named `delta <name>`).
+    pub fn fit_state_deltas(
+        spec: &SystemSpec,
+        data: &ebpilco_api::Transitions,
+        entries: &[usize],
+        config: &GpConfig,
+        previous: Option<&Ensemble>,
+        observer: &mut dyn Observer,
+    ) -> Result<(Ensemble, FitReport)> {
+        data.check(spec)?;
+        let targets = entries
+            .iter()
+            .map(|&i| Target {
+                name: format!("delta {}", spec.state_names[i]),
+                values: data
+                    .states
+                    .iter()
+                    .zip(&data.next_states)
+                    .map(|(x, y)| y[i] - x[i])
+                    .collect(),
+            })
+            .collect();
+        Self::fit(
+            spec,
+            &data.states,
+            &data.inputs,
+            targets,
+            config,
+            previous,
+            observer,
+        )
+    }
+
     /// A tape for up to `cap` rows.
     pub fn tape(&self, cap: usize) -> EnsembleTape {
         let (d, g, nx) = (self.features.dim(), self.outputs.len(), self.spec.state_dim());

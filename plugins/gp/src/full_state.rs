@@ -7,7 +7,7 @@ use ebpilco_api::{
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
-use crate::ensemble::{Ensemble, Target, deserialize_model, serialize_model};
+use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
 use crate::model_common::{check_backward, check_predict, fitted, new_tape, tape_mut};
 
 const NAME: &str = "FullStateGp";
@@ -56,27 +56,9 @@ impl DynamicsModel for FullStateGp {
         data: &Transitions,
         observer: &mut dyn Observer,
     ) -> Result<FitReport> {
-        data.check(spec)?;
-        let targets = (0..spec.state_dim())
-            .map(|i| Target {
-                name: format!("delta {}", spec.state_names[i]),
-                values: data
-                    .states
-                    .iter()
-                    .zip(&data.next_states)
-                    .map(|(x, y)| y[i] - x[i])
-                    .collect(),
-            })
-            .collect();
-        let (ens, report) = Ensemble::fit(
-            spec,
-            &data.states,
-            &data.inputs,
-            targets,
-            &self.config,
-            self.fitted.as_ref(),
-            observer,
-        )?;
+        let all: Vec<usize> = (0..spec.state_dim()).collect();
+        let (ens, report) =
+            Ensemble::fit_state_deltas(spec, data, &all, &self.config, self.fitted.as_ref(), observer)?;
         self.fitted = Some(ens);
         Ok(report)
     }

@@ -8,7 +8,7 @@ use ebpilco_api::{
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
-use crate::ensemble::{Ensemble, Target, deserialize_model, serialize_model};
+use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
 use crate::model_common::{check_backward, check_predict, fitted, new_tape, tape_mut};
 
 const NAME: &str = "SpeedIntegrationGp";
@@ -81,24 +81,11 @@ impl DynamicsModel for SpeedIntegrationGp {
         data: &Transitions,
         observer: &mut dyn Observer,
     ) -> Result<FitReport> {
-        data.check(spec)?;
-        let targets = pairs(spec)?
-            .iter()
-            .map(|pv| Target {
-                name: format!("delta {}", spec.state_names[pv.velocity]),
-                values: data
-                    .states
-                    .iter()
-                    .zip(&data.next_states)
-                    .map(|(x, y)| y[pv.velocity] - x[pv.velocity])
-                    .collect(),
-            })
-            .collect();
-        let (ens, report) = Ensemble::fit(
+        let velocities: Vec<usize> = pairs(spec)?.iter().map(|pv| pv.velocity).collect();
+        let (ens, report) = Ensemble::fit_state_deltas(
             spec,
-            &data.states,
-            &data.inputs,
-            targets,
+            data,
+            &velocities,
             &self.config,
             self.fitted.as_ref(),
             observer,

@@ -113,7 +113,10 @@ impl ParticleRollout {
         }
         let (mut total, mut spread) = (0.0, 0.0);
         for t in 0..self.steps {
-            let dropout = (p_dropout > 0.0).then_some(Dropout { p: p_dropout, rng: &mut *rng });
+            let dropout = (p_dropout > 0.0).then_some(Dropout {
+                p: p_dropout,
+                rng: &mut *rng,
+            });
             policy.act_batch(
                 &self.states[t],
                 t,
