@@ -276,9 +276,8 @@ impl Runner {
         if done == 0 {
             return Ok(0);
         }
-        let previous: Summary = serde_json::from_str(&read(self.out.join("summary.json"))?)
-            .map_err(|e| Error::invalid("summary.json", e.to_string()))?;
-        if previous.seed != self.config.seed || previous.config != summary.config {
+        let config_toml = toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
+        if read(self.out.join("config.toml"))? != config_toml {
             return Err(Error::invalid(
                 self.out.display().to_string(),
                 "holds a run of another config or seed; resume needs the same ones",
@@ -288,8 +287,15 @@ impl Runner {
             let r: Rollout = serde_json::from_str(&read(self.trial_dir(t).join("rollout.json"))?)
                 .map_err(|e| Error::invalid(format!("trial {t} rollout.json"), e.to_string()))?;
             data.push_trajectory(&r.measured, &r.inputs);
+            // Each trial's own metrics.json (written before its state.json) is the
+            // record; summary.json may lag one trial behind a kill.
+            let metrics: serde_json::Value = serde_json::from_str(&read(self.trial_dir(t).join("metrics.json"))?)
+                .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?;
+            summary.trials.push(
+                serde_json::from_value(metrics["metrics"].clone())
+                    .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?,
+            );
         }
-        summary.trials = previous.trials.into_iter().take(done).collect();
         summary.seconds = summary.trials.iter().map(|t| t.seconds).sum();
         let last = self.trial_dir(done - 1);
         let state: RunState = serde_json::from_str(&read(last.join("state.json"))?)
