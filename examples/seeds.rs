@@ -1,10 +1,11 @@
-//! GP-iLQR over seeds 1–10: how often the final trial succeeds (the paper finds
-//! GP-iLQR fast but less robust than MC-PILCO).
+//! An experiment over a range of seeds: per seed the final trial's cost and success,
+//! the first successful trial and the run's time, then how many final trials succeed.
 //!
 //! ```text
-//! cargo run --release --example gp_ilqr_seeds -- [CONFIG] [FIRST_SEED] [LAST_SEED]
+//! cargo run --release --example seeds -- models/cartpole/gp-ilqr.toml 1 10
+//! cargo run --release --example seeds -- models/cartpole/mc-pilco.toml 1 5
 //! ```
-//! Runs go to `runs/gp-ilqr-seeds/seed<N>`; one line per seed, then the success count.
+//! Runs go to `runs/<config name>-seeds/seed<N>`.
 
 use std::path::PathBuf;
 
@@ -25,7 +26,8 @@ fn main() -> anyhow::Result<()> {
     for seed in first..=last {
         let mut cfg = ExperimentConfig::load(&config)?;
         cfg.seed = seed;
-        let out = PathBuf::from("runs/gp-ilqr-seeds").join(format!("seed{seed}"));
+        let stem = config.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
+        let out = PathBuf::from("runs").join(format!("{stem}-seeds")).join(format!("seed{seed}"));
         let summary = Runner::new(cfg, &out)?.run(false, None, &mut Silent)?;
         let last_trial = summary.trials.last().expect("at least one trial");
         let first_success = summary
