@@ -26,8 +26,12 @@ fn main() -> anyhow::Result<()> {
     for seed in first..=last {
         let mut cfg = ExperimentConfig::load(&config)?;
         cfg.seed = seed;
-        let stem = config.file_stem().map_or("run".into(), |s| s.to_string_lossy().to_string());
-        let out = PathBuf::from("runs").join(format!("{stem}-seeds")).join(format!("seed{seed}"));
+        let stem = config
+            .file_stem()
+            .map_or("run".into(), |s| s.to_string_lossy().to_string());
+        let out = PathBuf::from("runs")
+            .join(format!("{stem}-seeds"))
+            .join(format!("seed{seed}"));
         let summary = Runner::new(cfg, &out)?.run(false, None, &mut Silent)?;
         let last_trial = summary.trials.last().expect("at least one trial");
         let first_success = summary

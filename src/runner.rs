@@ -276,7 +276,8 @@ impl Runner {
         if done == 0 {
             return Ok(0);
         }
-        let config_toml = toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
+        let config_toml =
+            toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
         if read(self.out.join("config.toml"))? != config_toml {
             return Err(Error::invalid(
                 self.out.display().to_string(),
@@ -289,8 +290,9 @@ impl Runner {
             data.push_trajectory(&r.measured, &r.inputs);
             // Each trial's own metrics.json (written before its state.json) is the
             // record; summary.json may lag one trial behind a kill.
-            let metrics: serde_json::Value = serde_json::from_str(&read(self.trial_dir(t).join("metrics.json"))?)
-                .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?;
+            let metrics: serde_json::Value =
+                serde_json::from_str(&read(self.trial_dir(t).join("metrics.json"))?)
+                    .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?;
             summary.trials.push(
                 serde_json::from_value(metrics["metrics"].clone())
                     .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?,

@@ -96,7 +96,9 @@ fn a_killed_run_resumes_to_the_same_result() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let done = (0..6).filter(|t| killed.join(format!("trial_{t:03}/state.json")).exists()).count();
+    let done = (0..6)
+        .filter(|t| killed.join(format!("trial_{t:03}/state.json")).exists())
+        .count();
     assert!((3..6).contains(&done), "killed after {done} trials");
 
     let text = ok(&ebpilco(&[
