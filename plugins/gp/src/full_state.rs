@@ -8,7 +8,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
 use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
-use crate::model_common::{check_backward, check_predict, fitted, new_tape, tape_mut};
+use crate::model_common::{begin_backward, fitted, new_tape, predict_latents};
 
 const NAME: &str = "FullStateGp";
 
@@ -79,10 +79,7 @@ impl DynamicsModel for FullStateGp {
         mean: &mut [f64],
         var: &mut [f64],
     ) -> Result<()> {
-        let ens = fitted(&self.fitted, NAME)?;
-        let m = check_predict(&ens.spec, x, u, mean, var)?;
-        let t = tape_mut(tape, NAME)?;
-        ens.predict(x, u, m, t)?;
+        let (ens, m, t) = predict_latents(&self.fitted, NAME, x, u, tape, mean, var)?;
         let nx = ens.spec.state_dim();
         for p in 0..m {
             for i in 0..nx {
@@ -101,13 +98,10 @@ impl DynamicsModel for FullStateGp {
         d_x: &mut [f64],
         d_u: &mut [f64],
     ) -> Result<()> {
-        let ens = fitted(&self.fitted, NAME)?;
-        let t = tape_mut(tape, NAME)?;
+        let (ens, t) = begin_backward(&self.fitted, NAME, tape, d_mean, d_var, d_x, d_u)?;
         let (m, cap) = (t.m, t.capacity());
-        check_backward(&ens.spec, m, d_mean, d_var, d_x, d_u)?;
         let nx = ens.spec.state_dim();
         d_x.copy_from_slice(d_mean);
-        d_u.fill(0.0);
         for p in 0..m {
             for i in 0..nx {
                 t.g_mean[i * cap + p] = d_mean[p * nx + i];

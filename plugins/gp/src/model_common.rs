@@ -56,3 +56,40 @@ pub fn check_backward(
 pub fn check_predict(spec: &SystemSpec, x: &[f64], u: &[f64], mean: &[f64], var: &[f64]) -> Result<usize> {
     batch_rows(spec, x, u, &[mean, var])
 }
+
+/// The shared start of a model's `predict`: checks the shapes, runs the ensemble on
+/// the tape, and hands back what the model maps to next states.
+pub fn predict_latents<'a>(
+    fitted_ensemble: &'a Option<Ensemble>,
+    model: &str,
+    x: &[f64],
+    u: &[f64],
+    tape: &'a mut Tape,
+    mean: &[f64],
+    var: &[f64],
+) -> Result<(&'a Ensemble, usize, &'a mut EnsembleTape)> {
+    let ens = fitted(fitted_ensemble, model)?;
+    let m = check_predict(&ens.spec, x, u, mean, var)?;
+    let t = tape_mut(tape, model)?;
+    ens.predict(x, u, m, t)?;
+    Ok((ens, m, t))
+}
+
+/// The shared start of a model's `backward`: the ensemble and tape, with the slices
+/// checked against the last prediction; `d_x` and `d_u` are zeroed.
+pub fn begin_backward<'a>(
+    fitted_ensemble: &'a Option<Ensemble>,
+    model: &str,
+    tape: &'a mut Tape,
+    d_mean: &[f64],
+    d_var: &[f64],
+    d_x: &mut [f64],
+    d_u: &mut [f64],
+) -> Result<(&'a Ensemble, &'a mut EnsembleTape)> {
+    let ens = fitted(fitted_ensemble, model)?;
+    let t = tape_mut(tape, model)?;
+    check_backward(&ens.spec, t.m, d_mean, d_var, d_x, d_u)?;
+    d_x.fill(0.0);
+    d_u.fill(0.0);
+    Ok((ens, t))
+}

@@ -9,7 +9,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
 use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
-use crate::model_common::{check_backward, check_predict, fitted, new_tape, tape_mut};
+use crate::model_common::{begin_backward, fitted, new_tape, predict_latents};
 
 const NAME: &str = "SpeedIntegrationGp";
 
@@ -119,10 +119,7 @@ impl DynamicsModel for SpeedIntegrationGp {
         mean: &mut [f64],
         var: &mut [f64],
     ) -> Result<()> {
-        let ens = fitted(&self.fitted, NAME)?;
-        let m = check_predict(&ens.spec, x, u, mean, var)?;
-        let t = tape_mut(tape, NAME)?;
-        ens.predict(x, u, m, t)?;
+        let (ens, m, t) = predict_latents(&self.fitted, NAME, x, u, tape, mean, var)?;
         let (nx, dt) = (ens.spec.state_dim(), ens.spec.dt);
         for p in 0..m {
             let (xp, mp, vp) = (
@@ -149,13 +146,9 @@ impl DynamicsModel for SpeedIntegrationGp {
         d_x: &mut [f64],
         d_u: &mut [f64],
     ) -> Result<()> {
-        let ens = fitted(&self.fitted, NAME)?;
-        let t = tape_mut(tape, NAME)?;
+        let (ens, t) = begin_backward(&self.fitted, NAME, tape, d_mean, d_var, d_x, d_u)?;
         let (m, cap) = (t.m, t.capacity());
-        check_backward(&ens.spec, m, d_mean, d_var, d_x, d_u)?;
         let (nx, dt) = (ens.spec.state_dim(), ens.spec.dt);
-        d_x.fill(0.0);
-        d_u.fill(0.0);
         for p in 0..m {
             let (dm, dv) = (&d_mean[p * nx..(p + 1) * nx], &d_var[p * nx..(p + 1) * nx]);
             for (g, pv) in ens.spec.position_velocity.iter().enumerate() {
