@@ -135,14 +135,8 @@ impl Cost for SaturatingCost {
         CostExpansion::state_only(value, c_x, c_xx, u.len())
     }
 
-    fn terminal(&self, x: &[f64], _nu: usize) -> f64 {
-        self.state_cost(x)
-    }
-
-    fn expand_terminal(&self, x: &[f64], _nu: usize) -> CostExpansion {
-        let (value, c_x, c_xx) = self.expand_state(x);
-        CostExpansion::state_only(value, c_x, c_xx, 0)
-    }
+    // `terminal` and `expand_terminal`: the trait's defaults (the running cost at
+    // zero input) are exact for an input-independent cost.
 
     fn clone_cost(&self) -> Box<dyn Cost> {
         Box::new(self.clone())
