@@ -91,6 +91,15 @@ impl ExperimentConfig {
             c.check(&spec)
                 .map_err(|e| ebpilco_api::Error::invalid("cost", e.to_string()))?;
         }
+        if let Some(last) = self.stages.last().filter(|s| s.trials() == 0) {
+            return Err(ebpilco_api::Error::invalid(
+                format!("[[stages]] #{}", self.stages.len()),
+                format!(
+                    "{} has no trials of its own and prepares the next stage, but none follows",
+                    ebpilco_api::registry::type_name_of(last.as_ref())
+                ),
+            ));
+        }
         for (i, stage) in self.stages.iter().enumerate() {
             stage
                 .check(

@@ -19,8 +19,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ebpilco_api::{
-    Cost, DynamicsModel, Error, Observer, Result, Rollout, Shared, Stage, SystemSpec, TrajectoryOptimizer,
-    Transitions, TrialContext, TrialOutput,
+    Cost, DynamicsModel, Error, Observer, Preparation, Result, Rollout, Shared, Stage, SystemSpec,
+    TrajectoryOptimizer, Transitions, TrialContext, TrialOutput,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -87,6 +87,14 @@ pub struct Runner {
 pub fn trial_rng(seed: u64, trial: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(trial as u64);
+    rng
+}
+
+/// The random stream of the preparation stages before `trial` (pretraining): apart
+/// from every trial's own stream.
+pub fn preparation_rng(seed: u64, trial: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream((1u64 << 40) | trial as u64);
     rng
 }
 
@@ -163,39 +171,35 @@ impl Runner {
         let total = self.total_trials();
         let limit = max_trials.unwrap_or(total).min(total);
         let mut trial = 0;
+        // Stages without trials waiting for the next trial (see `Stage::prepare`).
+        let mut pending: Vec<usize> = Vec::new();
         for s in 0..stages.len() {
-            for _ in 0..stages[s].trials() {
+            if stages[s].trials() == 0 {
+                pending.push(s);
+                continue;
+            }
+            for local in 0..stages[s].trials() {
                 if trial >= next && trial < limit {
                     let name = ebpilco_api::registry::type_name_of(stages[s].as_ref());
+                    let mut prepared = Preparation::default();
+                    if local == 0 {
+                        for &p in &pending {
+                            let prep_name = ebpilco_api::registry::type_name_of(stages[p].as_ref());
+                            observer.message(&format!("before trial {}: {prep_name}", trial + 1));
+                            let mut rng = preparation_rng(self.config.seed, trial);
+                            let done = stages[p].prepare(self.context(trial, &data, &mut rng, observer, &mut shared))?;
+                            prepared.fit_seconds += done.fit_seconds;
+                            prepared.optimize_seconds += done.optimize_seconds;
+                            prepared.details.extend(done.details);
+                        }
+                    }
                     observer.message(&format!("trial {} of {total}: {name}", trial + 1));
                     let mut rng = trial_rng(self.config.seed, trial);
-                    let output = {
-                        let ctx = TrialContext {
-                            trial,
-                            spec: &self.spec,
-                            plant: self.config.plant.as_mut(),
-                            // Explicit casts: the trait objects' lifetimes shorten to the
-                            // context's only by coercion, which `Option` does not do.
-                            model: self
-                                .config
-                                .model
-                                .as_mut()
-                                .map(|m| m.as_mut() as &mut dyn DynamicsModel),
-                            optimizer: self
-                                .config
-                                .optimizer
-                                .as_ref()
-                                .map(|o| o.as_ref() as &dyn TrajectoryOptimizer),
-                            cost: self.config.cost.as_ref().map(|c| c.as_ref() as &dyn Cost),
-                            data: &data,
-                            rollout: &self.config.rollout,
-                            steps: self.steps,
-                            rng: &mut rng,
-                            observer,
-                            shared: &mut shared,
-                        };
-                        stages[s].run_trial(ctx)?
-                    };
+                    let mut output =
+                        stages[s].run_trial(self.context(trial, &data, &mut rng, observer, &mut shared))?;
+                    output.fit_seconds += prepared.fit_seconds;
+                    output.optimize_seconds += prepared.optimize_seconds;
+                    output.details.extend(prepared.details);
                     let entry = self.record(trial, &name, &output)?;
                     data.push_trajectory(&output.rollout.measured, &output.rollout.inputs);
                     let state = RunState {
@@ -212,8 +216,44 @@ impl Runner {
                 }
                 trial += 1;
             }
+            pending.clear();
         }
         Ok(summary)
+    }
+
+    /// The context of trial `trial` for a stage.
+    fn context<'a>(
+        &'a mut self,
+        trial: usize,
+        data: &'a Transitions,
+        rng: &'a mut ChaCha8Rng,
+        observer: &'a mut dyn Observer,
+        shared: &'a mut Shared,
+    ) -> TrialContext<'a> {
+        TrialContext {
+            trial,
+            spec: &self.spec,
+            plant: self.config.plant.as_mut(),
+            // Explicit casts: the trait objects' lifetimes shorten to the context's
+            // only by coercion, which `Option` does not do.
+            model: self
+                .config
+                .model
+                .as_mut()
+                .map(|m| m.as_mut() as &mut dyn DynamicsModel),
+            optimizer: self
+                .config
+                .optimizer
+                .as_ref()
+                .map(|o| o.as_ref() as &dyn TrajectoryOptimizer),
+            cost: self.config.cost.as_ref().map(|c| c.as_ref() as &dyn Cost),
+            data,
+            rollout: &self.config.rollout,
+            steps: self.steps,
+            rng,
+            observer,
+            shared,
+        }
     }
 
     /// Scores a trial and writes its files (all but `state.json`).

@@ -1,8 +1,10 @@
 //! The stages the root package provides: the exploration phases of MC-PILCO and of
-//! the paper's GP-iLQR.
+//! the paper's GP-iLQR, and EB-MC-PILCO's policy pretraining.
 
 mod ilqr_exploration;
+mod pretrain;
 mod random;
 
 pub use ilqr_exploration::IlqrExploration;
+pub use pretrain::{PretrainChoice, PretrainPolicy, simulate_on_model};
 pub use random::RandomExploration;

@@ -41,11 +41,11 @@ pub use error::{Error, Result};
 pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
 pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};
-pub use policy::{Dropout, Policy};
+pub use policy::{BayesianPretrain, Demonstrations, Dropout, Policy, PretrainMethod, PretrainReport};
 pub use registry::PluginInfo;
 pub use rollout::{Rollout, RolloutSettings};
 pub use spec::{Bounds, PositionVelocity, SystemSpec};
-pub use stage::{Shared, Stage, TrialContext, TrialOutput};
+pub use stage::{Preparation, Shared, Stage, TrialContext, TrialOutput};
 pub use trajectory::{Plan, TrajectoryOptimizer};
 
 /// Re-exported so that [`register_plugin!`] works in crates that do not depend on

@@ -1,9 +1,12 @@
 //! The [`Policy`] trait: a controller `u = π(x, t)`, optionally differentiable.
 
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::model::Tape;
+use crate::observer::Observer;
+use crate::optim::Lbfgs;
 use crate::spec::SystemSpec;
 
 /// Dropout of a policy's hidden units during optimisation: each unit of each
@@ -14,6 +17,114 @@ pub struct Dropout<'a> {
     pub p: f64,
     /// Where the masks come from.
     pub rng: &'a mut ChaCha8Rng,
+}
+
+/// Demonstrations to pretrain a policy on: states and the inputs a teacher applied
+/// there (applied, i.e. squashed, values inside the input bounds), row-major
+/// `N × nx` and `N × nu`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Demonstrations {
+    /// State dimension.
+    pub nx: usize,
+    /// Input dimension.
+    pub nu: usize,
+    /// States, `N × nx`.
+    pub states: Vec<f64>,
+    /// Applied inputs, `N × nu`.
+    pub inputs: Vec<f64>,
+}
+
+impl Demonstrations {
+    /// An empty set for `nx` states and `nu` inputs.
+    pub fn new(nx: usize, nu: usize) -> Self {
+        Demonstrations {
+            nx,
+            nu,
+            ..Default::default()
+        }
+    }
+
+    /// Number of (state, input) pairs.
+    pub fn len(&self) -> usize {
+        self.states.len() / self.nx.max(1)
+    }
+
+    /// Whether there are no pairs.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// Appends one pair.
+    pub fn push(&mut self, x: &[f64], u: &[f64]) {
+        debug_assert!(x.len() == self.nx && u.len() == self.nu);
+        self.states.extend_from_slice(x);
+        self.inputs.extend_from_slice(u);
+    }
+}
+
+/// How [`Policy::pretrain`] fits the demonstrations (the paper's "Pretraining").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PretrainMethod {
+    /// Exact least squares of the linear output weights on the unsquashed inputs,
+    /// the basis (centres, lengthscales) kept as initialised.
+    Mse,
+    /// The paper's marginal-likelihood objective over the weight prior
+    /// `w ~ N(μ_w, Σ_w)`, the regulariser `σ_π` and the basis parameters; then
+    /// `w = μ_w`.
+    Bayesian(BayesianPretrain),
+}
+
+/// Settings of [`PretrainMethod::Bayesian`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BayesianPretrain {
+    /// The minimiser (L-BFGS with exact gradients).
+    pub optimizer: Lbfgs,
+    /// Weight of `log|Γ_π|` in the objective `½ eᵀΓ_π⁻¹e + c·log|Γ_π|`. The paper
+    /// writes `c = 1`; the textbook negative log marginal likelihood has `c = ½`.
+    pub logdet_weight: f64,
+    /// Lower bound on `σ_π` as a fraction of the targets' standard deviation (keeps
+    /// `Γ_π` well conditioned; the paper adds `σ_π` "for numerical stability").
+    pub min_noise_fraction: f64,
+    /// Start the basis on the data: centres at evenly spaced demonstrations,
+    /// lengthscales at the demonstrations' spread per policy input. The policy's own
+    /// initialisation (MC-PILCO's, centres within ±π and lengthscales 1) leaves a
+    /// swing-up's large velocities where no basis function reaches, and the
+    /// objective's gradient cannot pull centres that see no data.
+    pub basis_from_data: bool,
+}
+
+impl Default for BayesianPretrain {
+    fn default() -> Self {
+        BayesianPretrain {
+            optimizer: Lbfgs {
+                max_iterations: 300,
+                value_tolerance: 1e-9,
+                ..Lbfgs::default()
+            },
+            logdet_weight: 1.0,
+            min_noise_fraction: 1e-2,
+            basis_from_data: true,
+        }
+    }
+}
+
+/// What a pretraining did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PretrainReport {
+    /// Number of demonstration pairs.
+    pub points: usize,
+    /// The final objective (sum of squared unsquashed residuals for MSE, the
+    /// marginal-likelihood objective for Bayesian).
+    pub objective: f64,
+    /// Optimiser iterations (0 for a closed-form fit).
+    pub iterations: usize,
+    /// Root mean square of `π(x_i) − u_i` over the demonstrations (applied inputs,
+    /// no dropout) after the fit.
+    pub input_rmse: f64,
+    /// Seconds spent.
+    pub seconds: f64,
 }
 
 /// A controller mapping the measured state (and the time step) to the applied input.
@@ -80,6 +191,17 @@ pub trait Policy: std::fmt::Debug + Send + Sync {
     /// *adds* `∂L/∂x` (`M × nx`) and `∂L/∂θ` (length of [`Self::parameters`]).
     fn backward(&self, _tape: &mut Tape, _d_u: &[f64], _d_x: &mut [f64], _d_theta: &mut [f64]) -> Result<()> {
         Err(Error::invalid("policy", "this policy is not differentiable"))
+    }
+
+    /// Fits the policy to demonstrations (iLQR's inputs along its trajectories in
+    /// EB-MC-PILCO). Policies that cannot be pretrained say so (the default).
+    fn pretrain(
+        &mut self,
+        _data: &Demonstrations,
+        _method: &PretrainMethod,
+        _observer: &mut dyn Observer,
+    ) -> Result<PretrainReport> {
+        Err(Error::invalid("policy", "this policy does not support pretraining"))
     }
 
     /// A boxed copy.

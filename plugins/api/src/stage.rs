@@ -69,15 +69,39 @@ pub struct TrialOutput {
     pub details: Vec<(String, f64)>,
 }
 
+/// What a stage without trials of its own did before the next trial (see
+/// [`Stage::prepare`]).
+#[derive(Debug, Clone, Default)]
+pub struct Preparation {
+    /// Seconds spent fitting the model.
+    pub fit_seconds: f64,
+    /// Seconds spent optimising.
+    pub optimize_seconds: f64,
+    /// Numbers for the next trial's metrics (prefixed by the stage, e.g. `pretrain_rmse`).
+    pub details: Vec<(String, f64)>,
+}
+
 /// One phase of an algorithm that interacts with the plant for some trials. An
 /// algorithm is a list of stages in the config (`[[stages]] type = "..."`).
 ///
 /// Stages are plugins and carry their own state across trials (serialised with them,
 /// so a resumed run continues where it stopped).
+///
+/// A stage with `trials() == 0` works between trials instead (policy pretraining):
+/// the runner calls its [`Stage::prepare`] right before the first trial of the next
+/// stage that has trials, and books its time and details on that trial — so the
+/// trial's wall-clock includes it and a run resumed before that trial repeats it.
 #[typetag::serde(tag = "type")]
 pub trait Stage: std::fmt::Debug + Send + Sync {
-    /// How many trials the stage runs.
+    /// How many trials the stage runs (0: it only prepares, see [`Stage::prepare`]).
     fn trials(&self) -> usize;
+
+    /// The work of a stage without trials, with the context of the trial that follows
+    /// it (whose `rollout`, `steps` and `plant` describe the task; the stage must not
+    /// interact with the plant). A no-op by default.
+    fn prepare(&mut self, _ctx: TrialContext<'_>) -> Result<Preparation> {
+        Ok(Preparation::default())
+    }
 
     /// Checks, before any work starts, that the experiment has what the stage needs.
     fn check(&self, has_model: bool, has_optimizer: bool, has_cost: bool) -> Result<()>;

@@ -2,9 +2,11 @@
 //!
 //! Policies: [`RbfPolicy`], MC-PILCO's squashed RBF network, and
 //! [`TimeVaryingLinear`], the feedback-compensated iLQR controller of the paper's
-//! exploration.
+//! exploration; [`pretrain`], fitting the RBF policy to demonstrations (least
+//! squares or the paper's marginal-likelihood objective).
 #![warn(missing_docs)]
 
+pub mod pretrain;
 mod rbf;
 mod time_varying_linear;
 

@@ -1,12 +1,32 @@
 //! The squashed RBF-network policy of MC-PILCO.
 
+use std::time::Instant;
+
 use ebpilco_api::squash::squash_with_derivatives;
-use ebpilco_api::{Bounds, Dropout, Error, PluginInfo, Policy, Result, SystemSpec, Tape, register_plugin};
+use ebpilco_api::{
+    Bounds, Demonstrations, Dropout, Error, Observer, PluginInfo, Policy, PretrainMethod, PretrainReport,
+    Result, SystemSpec, Tape, register_plugin,
+};
 use rand::{Rng, RngExt};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use ebpilco_api::fastexp::exp_nonpositive;
+
+use crate::pretrain::{BayesianObjective, design_matrix, least_squares_weights};
+
+/// The largest `|u − c|/h` a demonstrated input is unsquashed from: `atanh` of an
+/// input on (or within round-off of) a bound is unbounded, and one saturated iLQR
+/// input would then dominate the fit. 0.995 maps to `2.99 h` before squashing.
+const MAX_SQUASHED_FRACTION: f64 = 0.995;
+
+/// The pre-squash value `a` with `s(a) = u` (the paper's `u_max atanh(u/u_max)` for
+/// symmetric bounds), `u` pulled inside [`MAX_SQUASHED_FRACTION`] of the half-range.
+fn unsquash_target(u: f64, b: &Bounds) -> f64 {
+    let (c, h) = (0.5 * (b.lower + b.upper), 0.5 * (b.upper - b.lower));
+    let r = ((u - c) / h).clamp(-MAX_SQUASHED_FRACTION, MAX_SQUASHED_FRACTION);
+    c + h * r.atanh()
+}
 
 /// `u = s(Σ_i w_i D_i φ_i(z))` with `φ_i(z) = exp(−Σ_d (z_d − c_id)²/ℓ_d²)` (no ½, as
 /// the reference), `s` the tanh squashing into the input bounds (`u_max tanh(·/u_max)`
@@ -220,6 +240,45 @@ impl RbfParameters {
 }
 
 impl RbfPolicy {
+    /// Policy inputs `z` (`N × D`) and unsquashed targets (one column per input) of
+    /// `data`, checked against the layout.
+    fn pretraining_problem(p: &RbfParameters, data: &Demonstrations) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
+        let (nx, nu, n, d) = (p.nx, p.bounds.len(), data.len(), p.dim());
+        if data.nx != nx || data.nu != nu {
+            return Err(Error::invalid(
+                "RbfPolicy::pretrain",
+                format!(
+                    "demonstrations have {} states and {} inputs, the policy {nx} and {nu}",
+                    data.nx, data.nu
+                ),
+            ));
+        }
+        if n == 0 || data.states.len() != n * nx || data.inputs.len() != n * nu {
+            return Err(Error::invalid(
+                "RbfPolicy::pretrain",
+                "needs at least one demonstration, with states and inputs of matching lengths",
+            ));
+        }
+        if !data.states.iter().chain(&data.inputs).all(|v| v.is_finite()) {
+            return Err(Error::Numerical {
+                what: "RbfPolicy::pretrain".into(),
+                reason: "the demonstrations contain non-finite values".into(),
+            });
+        }
+        let mut z = vec![0.0; n * d];
+        for r in 0..n {
+            p.features(&data.states[r * nx..(r + 1) * nx], &mut z[r * d..(r + 1) * d]);
+        }
+        let targets = (0..nu)
+            .map(|k| {
+                (0..n)
+                    .map(|r| unsquash_target(data.inputs[r * nu + k], &p.bounds[k]))
+                    .collect()
+            })
+            .collect();
+        Ok((z, targets))
+    }
+
     fn params(&self) -> Result<&RbfParameters> {
         self.learned
             .as_ref()
@@ -494,6 +553,110 @@ impl Policy for RbfPolicy {
             }
         }
         Ok(())
+    }
+
+    /// MSE: the exact least-squares weights for the current basis. Bayesian: the
+    /// paper's objective from `s = σ_y` (the targets' spread), `σ = σ_y/10` and the
+    /// basis on the data (see [`ebpilco_api::BayesianPretrain::basis_from_data`]),
+    /// `μ_w` minimised exactly (see [`BayesianObjective`]); then `w = μ_w`. Targets are the unsquashed inputs
+    /// (see [`MAX_SQUASHED_FRACTION`]).
+    fn pretrain(
+        &mut self,
+        data: &Demonstrations,
+        method: &PretrainMethod,
+        observer: &mut dyn Observer,
+    ) -> Result<PretrainReport> {
+        let start = Instant::now();
+        let basis = self.basis;
+        let p = self
+            .learned
+            .as_mut()
+            .ok_or_else(|| Error::invalid("RbfPolicy", "not initialised (call initialize first)"))?;
+        let (z, targets) = Self::pretraining_problem(p, data)?;
+        let (n, d) = (data.len(), p.dim());
+        let (objective, iterations) = match method {
+            PretrainMethod::Mse => {
+                let phi = design_matrix(&z, &p.centres, &p.log_lengthscales);
+                let mut sse = 0.0;
+                for (k, y) in targets.iter().enumerate() {
+                    let w = least_squares_weights(&phi, y);
+                    let fit = &phi * nalgebra::DVector::from_column_slice(&w);
+                    sse += fit.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+                    p.weights[k * basis..(k + 1) * basis].copy_from_slice(&w);
+                }
+                (sse, 0)
+            }
+            PretrainMethod::Bayesian(cfg) => {
+                if !(cfg.logdet_weight > 0.0 && cfg.min_noise_fraction > 0.0 && cfg.min_noise_fraction < 1.0) {
+                    return Err(Error::invalid(
+                        "pretraining",
+                        "bayesian needs logdet_weight > 0 and 0 < min_noise_fraction < 1",
+                    ));
+                }
+                let spreads: Vec<f64> = targets
+                    .iter()
+                    .zip(&p.bounds)
+                    .map(|(y, b)| {
+                        let mean = y.iter().sum::<f64>() / n as f64;
+                        let sd = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+                        if sd > 1e-9 { sd } else { 0.5 * (b.upper - b.lower) }
+                    })
+                    .collect();
+                let mut obj = BayesianObjective {
+                    z,
+                    targets,
+                    basis,
+                    logdet_weight: cfg.logdet_weight,
+                    min_log_noise: spreads.iter().map(|s| (cfg.min_noise_fraction * s).ln()).collect(),
+                    mean_precision: spreads.iter().map(|s| 1.0 / (10.0 * s).powi(2)).collect(),
+                };
+                if cfg.basis_from_data {
+                    for i in 0..basis {
+                        let r = i * n / basis;
+                        p.centres[i * d..(i + 1) * d].copy_from_slice(&obj.z[r * d..(r + 1) * d]);
+                    }
+                    for k in 0..d {
+                        let col = || (0..n).map(|r| obj.z[r * d + k]);
+                        let mean = col().sum::<f64>() / n as f64;
+                        let sd = (col().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+                        p.log_lengthscales[k] = sd.max(0.1).ln();
+                    }
+                }
+                let mut theta0 = [&p.log_lengthscales[..], &p.centres].concat();
+                for sd in &spreads {
+                    theta0.extend(std::iter::repeat_n(sd.ln(), basis));
+                    theta0.push((0.1 * sd).ln());
+                }
+                let min = cfg.optimizer.minimize(&mut obj, &theta0, "pretrain policy", observer);
+                let weights = obj.weights(&min.x).filter(|_| min.value.is_finite()).ok_or_else(|| {
+                    Error::Numerical {
+                        what: "RbfPolicy::pretrain".into(),
+                        reason: "the marginal-likelihood objective could not be evaluated".into(),
+                    }
+                })?;
+                let x = &min.x;
+                p.log_lengthscales.copy_from_slice(&x[..d]);
+                p.centres.copy_from_slice(&x[d..d + basis * d]);
+                for (k, w) in weights.iter().enumerate() {
+                    p.weights[k * basis..(k + 1) * basis].copy_from_slice(w);
+                }
+                (min.value, min.iterations)
+            }
+        };
+        let nu = data.nu;
+        let mut u = vec![0.0; nu];
+        let mut sq = 0.0;
+        for r in 0..n {
+            self.act(&data.states[r * data.nx..(r + 1) * data.nx], 0, &mut u)?;
+            sq += u.iter().zip(&data.inputs[r * nu..(r + 1) * nu]).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        }
+        Ok(PretrainReport {
+            points: n,
+            objective,
+            iterations,
+            input_rmse: (sq / (n * nu) as f64).sqrt(),
+            seconds: start.elapsed().as_secs_f64(),
+        })
     }
 
     fn clone_policy(&self) -> Box<dyn Policy> {

@@ -13,11 +13,13 @@
 mod cost;
 mod model;
 mod numeric;
+mod objective;
 mod plant;
 mod policy;
 
 pub use cost::check_cost;
 pub use model::check_dynamics_model;
 pub use numeric::{rel_error, richardson};
+pub use objective::check_objective;
 pub use plant::check_plant;
 pub use policy::check_policy;

@@ -1,0 +1,200 @@
+//! EB-MC-PILCO's policy pretraining from the last iLQR controller.
+
+use std::time::Instant;
+
+use ebpilco_api::rollout::sample_x0;
+use ebpilco_api::{
+    BayesianPretrain, Demonstrations, DynamicsModel, Error, PluginInfo, Policy, Preparation, PretrainMethod,
+    Result, Stage, TrialContext, TrialOutput, register_plugin,
+};
+use ebpilco_policies::TimeVaryingLinear;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// Which pretraining the stage does (the paper's comparison).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PretrainChoice {
+    /// iLQR only explores; the policy keeps its initialisation.
+    None,
+    /// Exact least squares of the output weights.
+    Mse,
+    /// The paper's marginal-likelihood objective (weights, their prior, basis).
+    Bayesian,
+}
+
+/// Before the first MC-PILCO trial (a stage with no trials of its own): fit the model
+/// on all data, simulate the last iLQR controller — nominal plan, feedforward and
+/// feedback gains, `u = s(v*_t + K_t (x − x*_t))` — on it for `trajectories`
+/// trajectories from the initial-state distribution, sampling the model's posterior
+/// at each step as MC-PILCO's particles do, and pretrain the experiment's policy on
+/// the visited states and the controller's inputs ([`Policy::pretrain`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PretrainPolicy {
+    /// `none`, `mse` or `bayesian`.
+    pub method: PretrainChoice,
+    /// Simulated trajectories (the paper: 10).
+    pub trajectories: usize,
+    /// Sample the model's posterior along the trajectories (false: follow its mean
+    /// from the sampled initial states).
+    pub sample: bool,
+    /// Settings of the Bayesian objective.
+    pub bayesian: BayesianPretrain,
+}
+
+impl Default for PretrainPolicy {
+    fn default() -> Self {
+        PretrainPolicy {
+            method: PretrainChoice::Bayesian,
+            trajectories: 10,
+            sample: true,
+            bayesian: BayesianPretrain::default(),
+        }
+    }
+}
+
+/// `trajectories` closed-loop trajectories of `controller` on `model`, `steps`
+/// states each, batched as particles; returns every visited state with the
+/// controller's input there.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_on_model(
+    model: &dyn DynamicsModel,
+    controller: &dyn Policy,
+    x0_mean: &[f64],
+    x0_var: f64,
+    trajectories: usize,
+    steps: usize,
+    sample: bool,
+    rng: &mut impl Rng,
+) -> Result<Demonstrations> {
+    let spec = model
+        .spec()
+        .ok_or_else(|| Error::invalid("PretrainPolicy", "the model has not been fitted"))?;
+    let (nx, nu, m) = (spec.state_dim(), spec.input_dim(), trajectories);
+    let sources = model.noise_sources();
+    let mut x: Vec<f64> = (0..m).flat_map(|_| sample_x0(x0_mean, x0_var, rng)).collect();
+    let (mut u, mut mean, mut var, mut eps) = (vec![0.0; m * nu], vec![0.0; m * nx], vec![0.0; m * nx], vec![0.0; nx]);
+    let mut tape = model.new_tape(m)?;
+    let mut demos = Demonstrations::new(nx, nu);
+    for t in 0..steps {
+        for p in 0..m {
+            controller.act(&x[p * nx..(p + 1) * nx], t, &mut u[p * nu..(p + 1) * nu])?;
+            demos.push(&x[p * nx..(p + 1) * nx], &u[p * nu..(p + 1) * nu]);
+        }
+        if t + 1 == steps {
+            break;
+        }
+        model.predict(&x, &u, &mut tape, &mut mean, &mut var)?;
+        for p in 0..m {
+            for e in eps.iter_mut() {
+                *e = if sample { StandardNormal.sample(rng) } else { 0.0 };
+            }
+            for i in 0..nx {
+                let k = p * nx + i;
+                x[k] = mean[k] + var[k].max(0.0).sqrt() * eps[sources[i]];
+            }
+        }
+    }
+    Ok(demos)
+}
+
+#[typetag::serde]
+impl Stage for PretrainPolicy {
+    fn trials(&self) -> usize {
+        0
+    }
+
+    fn check(&self, model: bool, optimizer: bool, _cost: bool) -> Result<()> {
+        if !(model && optimizer) {
+            return Err(Error::invalid(
+                "PretrainPolicy",
+                "needs [model] and [optimizer] (it replays the last iLQR plan on the model)",
+            ));
+        }
+        if self.trajectories == 0 {
+            return Err(Error::invalid("PretrainPolicy", "trajectories must be at least 1"));
+        }
+        Ok(())
+    }
+
+    fn prepare(&mut self, ctx: TrialContext<'_>) -> Result<Preparation> {
+        if self.method == PretrainChoice::None {
+            return Ok(Preparation::default());
+        }
+        let model = ctx
+            .model
+            .ok_or_else(|| Error::invalid("PretrainPolicy", "needs [model]"))?;
+        let optimizer = ctx
+            .optimizer
+            .ok_or_else(|| Error::invalid("PretrainPolicy", "needs [optimizer]"))?;
+        let plan = ctx.shared.last_plan.as_ref().ok_or_else(|| {
+            Error::invalid(
+                "PretrainPolicy",
+                "no iLQR plan yet: put an IlqrExploration stage before it",
+            )
+        })?;
+        let policy = ctx
+            .shared
+            .policy
+            .as_mut()
+            .ok_or_else(|| Error::invalid("PretrainPolicy", "needs [policy] in the config"))?;
+
+        let start = Instant::now();
+        model.fit(ctx.spec, ctx.data, ctx.observer)?;
+        let fit_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let controller = TimeVaryingLinear::from_plan(plan, &ctx.spec.input_bounds, optimizer.squashes())?;
+        let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
+        let demos = simulate_on_model(
+            &*model,
+            &controller,
+            &x_mean,
+            ctx.rollout.x0_var,
+            self.trajectories,
+            ctx.steps,
+            self.sample,
+            ctx.rng,
+        )?;
+        let method = match self.method {
+            PretrainChoice::Mse => PretrainMethod::Mse,
+            _ => PretrainMethod::Bayesian(self.bayesian.clone()),
+        };
+        let report = policy.pretrain(&demos, &method, ctx.observer)?;
+        ctx.observer.message(&format!(
+            "pretrained on {} points: input RMSE {:.3}, {} iterations, {:.2} s",
+            report.points, report.input_rmse, report.iterations, report.seconds
+        ));
+        Ok(Preparation {
+            fit_seconds,
+            optimize_seconds: start.elapsed().as_secs_f64(),
+            details: vec![
+                ("pretrain_points".into(), report.points as f64),
+                ("pretrain_input_rmse".into(), report.input_rmse),
+                ("pretrain_objective".into(), report.objective),
+                ("pretrain_iterations".into(), report.iterations as f64),
+                ("pretrain_seconds".into(), report.seconds),
+            ],
+        })
+    }
+
+    fn run_trial(&mut self, _ctx: TrialContext<'_>) -> Result<TrialOutput> {
+        Err(Error::invalid(
+            "PretrainPolicy",
+            "has no trials; the runner calls prepare before the next stage",
+        ))
+    }
+
+    fn clone_stage(&self) -> Box<dyn Stage> {
+        Box::new(self.clone())
+    }
+}
+
+register_plugin!(PluginInfo {
+    kind: "stage",
+    name: "PretrainPolicy",
+    summary: "EB-MC-PILCO: before the next stage, pretrain the policy on the last iLQR controller simulated on the model (none | mse | bayesian)",
+    example: "type = \"PretrainPolicy\"\nmethod = \"bayesian\"\ntrajectories = 10\n",
+});

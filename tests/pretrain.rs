@@ -1,0 +1,122 @@
+//! Policy pretraining on an iLQR controller (EB-MC-PILCO): iLQR on the true
+//! cart-pole model, its controller simulated from the initial-state distribution,
+//! the RBF policy fitted by least squares and by the paper's marginal-likelihood
+//! objective, then compared with the controller along the nominal trajectory.
+
+use std::path::Path;
+
+use ebpilco::ExperimentConfig;
+use ebpilco::api::observer::Silent;
+use ebpilco::api::{BayesianPretrain, Plan, Policy, PretrainMethod, Transitions};
+use ebpilco::policies::{RbfPolicy, TimeVaryingLinear};
+use ebpilco::stages::simulate_on_model;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+const STEPS: usize = 60;
+
+/// The true-model iLQR plan of `models/cartpole/ilqr-true-model.toml` (planned 0.5 s
+/// past the trial, as the exploration stage does) and its config.
+fn true_model_plan() -> (ExperimentConfig, Plan) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/ilqr-true-model.toml");
+    let mut cfg = ExperimentConfig::load(&path).unwrap();
+    let spec = cfg.plant.spec();
+    let model = cfg.model.as_mut().unwrap();
+    model.fit(&spec, &Transitions::default(), &mut Silent).unwrap();
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let plan = cfg
+        .optimizer
+        .as_ref()
+        .unwrap()
+        .optimize(
+            model.as_ref(),
+            cfg.cost.as_deref().unwrap(),
+            &x0,
+            STEPS + 10,
+            None,
+            &mut Silent,
+        )
+        .unwrap();
+    (cfg, plan)
+}
+
+/// RMS and max of `π(x*_t) − u*_t` over the nominal trajectory's first `STEPS` steps.
+fn nominal_error(policy: &dyn Policy, plan: &Plan) -> (f64, f64) {
+    let mut u = [0.0];
+    let errors: Vec<f64> = (0..STEPS)
+        .map(|t| {
+            policy.act(&plan.states[t], t, &mut u).unwrap();
+            u[0] - plan.inputs[t][0]
+        })
+        .collect();
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / STEPS as f64).sqrt();
+    (rms, errors.iter().fold(0.0f64, |m, e| m.max(e.abs())))
+}
+
+#[test]
+fn a_pretrained_policy_reproduces_the_ilqr_inputs_on_its_trajectory() {
+    let (cfg, plan) = true_model_plan();
+    let spec = cfg.plant.spec();
+    let controller = TimeVaryingLinear::from_plan(&plan, &spec.input_bounds, true).unwrap();
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let model = cfg.model.as_deref().unwrap();
+    let demos = simulate_on_model(model, &controller, &x0, 1e-4, 10, STEPS, true, &mut rng).unwrap();
+    assert_eq!(demos.len(), 10 * STEPS);
+    let (rms_controller, _) = nominal_error(&controller, &plan);
+    assert!(rms_controller < 1e-12, "the controller itself: {rms_controller}");
+
+    let mut untrained = RbfPolicy::default();
+    untrained
+        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
+    let (rms_untrained, _) = nominal_error(&untrained, &plan);
+    let mut results = Vec::new();
+    for (name, method) in [
+        ("mse", PretrainMethod::Mse),
+        ("bayesian", PretrainMethod::Bayesian(BayesianPretrain::default())),
+    ] {
+        let mut policy = untrained.clone();
+        let report = policy.pretrain(&demos, &method, &mut Silent).unwrap();
+        let (rms, max) = nominal_error(&policy, &plan);
+        println!(
+            "{name}: nominal-trajectory input error rms {rms:.4} N, max {max:.4} N (untrained {rms_untrained:.2} N); \
+             demonstrations rmse {:.4} N, {} iterations, {:.2} s",
+            report.input_rmse, report.iterations, report.seconds
+        );
+        assert_eq!(report.points, 600);
+        results.push((rms, report.input_rmse));
+    }
+    let (mse, bayesian) = (results[0], results[1]);
+    // u ranges over ±10 N along the swing-up. The Bayesian fit moves the basis onto
+    // the trajectories and reproduces the controller; least squares on the
+    // reference's initial basis (centres within ±π, lengthscales 1) cannot follow
+    // the swing-up's large velocities, but still fits better than no training.
+    // Measured: rms 0.049 N on the nominal trajectory, 0.049 N on the demonstrations.
+    assert!(bayesian.0 < 0.15 && bayesian.1 < 0.15, "bayesian: {bayesian:?}");
+    assert!(mse.1 < rms_untrained, "mse: {mse:?}");
+}
+
+#[test]
+fn pretraining_rejects_mismatched_demonstrations() {
+    let (cfg, _) = true_model_plan();
+    let spec = cfg.plant.spec();
+    let mut policy = RbfPolicy::default();
+    policy
+        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
+    let mut demos = ebpilco::api::Demonstrations::new(3, 1);
+    demos.push(&[0.0, 0.0, 0.0], &[1.0]);
+    let err = policy
+        .pretrain(&demos, &PretrainMethod::Mse, &mut Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("3 states") && err.contains("policy 4"), "{err}");
+    let mut demos = ebpilco::api::Demonstrations::new(4, 1);
+    demos.push(&[0.0, f64::NAN, 0.0, 0.0], &[1.0]);
+    let err = policy
+        .pretrain(&demos, &PretrainMethod::Mse, &mut Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("non-finite"), "{err}");
+}
