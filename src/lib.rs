@@ -10,15 +10,21 @@
 //! every `typetag` registration is linked into anything that depends on it.
 #![warn(missing_docs)]
 
+pub mod apply;
 pub mod bench;
+pub mod compare;
 pub mod experiment;
 pub mod fsutil;
 pub mod model_io;
 pub mod plugins;
+pub mod prediction;
 pub mod progress;
+pub mod repeat;
 pub mod runner;
+pub mod seeds;
 pub mod simulation;
 pub mod stages;
+pub mod stats;
 pub mod success;
 pub mod synthetic;
 pub mod table;

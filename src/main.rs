@@ -9,6 +9,11 @@ use ebpilco::fsutil::write_atomic;
 use ebpilco::progress::ProgressLine;
 use ebpilco::runner::Runner;
 use ebpilco::table::{Table, parse_vector};
+use ebpilco::apply::ApplyOptions;
+use ebpilco::compare::{CompareOptions, compare};
+use ebpilco::repeat::{RepeatOptions, repeat};
+use ebpilco::seeds::{Shard, parse_seed_list, parse_seeds};
+use ebpilco::stats::{aggregate, discover};
 use ebpilco::{ExperimentConfig, ModelTable, PlantTable, bench, model_io, plugins, simulation};
 
 /// Model-based RL with Gaussian-process dynamics: EB-MC-PILCO, MC-PILCO, GP-iLQR.
@@ -62,6 +67,85 @@ enum Command {
         /// Stop after this many trials in all (as if interrupted there).
         #[arg(long)]
         max_trials: Option<usize>,
+    },
+    /// Run seeds of one or more configs in parallel, then aggregate them.
+    ///
+    /// One child process (`ebpilco run`) per seed, each into OUT/<config stem>/seed<N>
+    /// with its output in log.txt there; then everything under OUT is aggregated.
+    /// Finished seeds are skipped and partial ones resumed, so an interrupted repeat
+    /// loses no finished trial.
+    Repeat {
+        /// Experiment configs (one method each, named by the file stem).
+        #[arg(required = true)]
+        configs: Vec<PathBuf>,
+        /// Seeds: `a..=b`, `a..b` or a comma list, mixable (`1..=3,7`).
+        #[arg(long)]
+        seeds: String,
+        /// Runs at once (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// rayon threads inside each run (RAYON_NUM_THREADS of the child).
+        #[arg(long, default_value_t = 1)]
+        threads_per_run: usize,
+        /// Output folder.
+        #[arg(long, default_value = "runs/repeat")]
+        out: PathBuf,
+        /// Only shard i of n (1-based, `i/n`): the seeds at positions p with p % n = i − 1.
+        #[arg(long)]
+        shard: Option<String>,
+    },
+    /// Statistics over seeds of finished runs: summary.json and summary.md.
+    ///
+    /// Every folder holding config.toml and summary.json under the DIRs is a run; its
+    /// method is the parent folder's name for `…/<method>/seed<N>`, else its own name
+    /// without a trailing `-seed<N>`. Incomplete runs are listed, not averaged.
+    Aggregate {
+        /// Run folders, config folders of seed folders, or repeat folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write summary.json and summary.md (default: the DIR, if only one
+        /// is given and it is not itself a run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Plots of runs (PNG): cost and success per trial, time to solve, trajectories.
+    ///
+    /// cost_per_trial.png, time_to_solve.png, and per run
+    /// trajectory_<method>_seed<N>.png: its final trial on the plant against the
+    /// model's particle prediction (from that trial's model.json and policy.json).
+    Compare {
+        /// Folders of runs, as for `aggregate`.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder (default: <first DIR>/compare).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Seeds whose trajectories to plot, as for `repeat --seeds` (default: all).
+        #[arg(long)]
+        runs: Option<String>,
+        /// Particles of the model's prediction.
+        #[arg(long, default_value_t = 400)]
+        particles: usize,
+        /// Seed of the prediction's draws (default: each run's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Replay a finished run's learned policy on its plant or another config's plant.
+    Apply {
+        /// A run folder written by `ebpilco run` (or `repeat`).
+        run_dir: PathBuf,
+        /// Config whose `[plant]` to use (default: the run's own plant).
+        #[arg(long)]
+        plant: Option<PathBuf>,
+        /// Episodes.
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed of the episodes (default: the run's seed).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Trial whose policy to replay (default: the final one).
+        #[arg(long)]
+        trial: Option<usize>,
     },
     /// Run the config's trajectory optimiser once on its model from the initial-state mean.
     Plan {
@@ -235,11 +319,122 @@ fn run(cli: Cli) -> Result<()> {
             max_trials,
         } => run_experiment(&config, seed, out, resume, max_trials),
         Command::Plan { config, out } => plan(&config, &out),
+        Command::Repeat {
+            configs,
+            seeds,
+            jobs,
+            threads_per_run,
+            out,
+            shard,
+        } => {
+            let opts = RepeatOptions {
+                configs,
+                seeds: parse_seeds(&seeds)?,
+                jobs: jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+                threads_per_run,
+                out,
+                shard: shard.as_deref().map(Shard::parse).transpose()?,
+            };
+            repeat(&opts)
+        }
+        Command::Aggregate { dirs, out } => aggregate_runs(&dirs, out),
+        Command::Compare {
+            dirs,
+            out,
+            runs,
+            particles,
+            seed,
+        } => compare_runs(dirs, out, runs.as_deref(), particles, seed),
+        Command::Apply {
+            run_dir,
+            plant,
+            episodes,
+            seed,
+            trial,
+        } => apply_policy(ApplyOptions {
+            run_dir,
+            plant,
+            episodes,
+            seed,
+            trial,
+        }),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
             model_predict(&model, &inputs, out.as_deref())
         }
     }
+}
+
+fn aggregate_runs(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<()> {
+    let out = match (out, dirs) {
+        (Some(out), _) => out,
+        (None, [dir]) if !discover::is_run_dir(dir) => dir.clone(),
+        _ => bail!("--out is needed with several DIRs or a single run folder (its own summary.json must stay)"),
+    };
+    if discover::is_run_dir(&out) {
+        bail!("--out {}: a run folder; its summary.json must not be overwritten", out.display());
+    }
+    let methods = discover::find_runs(dirs)?;
+    print!("{}", aggregate::write(&aggregate::aggregate(&methods), &out)?);
+    println!(
+        "\nsummary: {}, {}",
+        out.join("summary.json").display(),
+        out.join("summary.md").display()
+    );
+    Ok(())
+}
+
+fn compare_runs(
+    dirs: Vec<PathBuf>,
+    out: Option<PathBuf>,
+    runs: Option<&str>,
+    particles: usize,
+    seed: Option<u64>,
+) -> Result<()> {
+    let out = out.unwrap_or_else(|| dirs[0].join("compare"));
+    let runs = runs.map(|r| parse_seed_list("--runs", r)).transpose()?;
+    let opts = CompareOptions {
+        dirs,
+        out,
+        runs,
+        particles,
+        seed,
+    };
+    let (written, skipped) = compare(&opts)?;
+    for s in skipped {
+        println!("{s}");
+    }
+    for f in written {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+fn apply_policy(opts: ApplyOptions) -> Result<()> {
+    let r = ebpilco::apply::apply(&opts)?;
+    println!(
+        "{}: policy of trial {} on {} for {} episode(s), seed {}",
+        r.run,
+        r.trial,
+        r.plant.as_deref().unwrap_or("the run's own plant"),
+        r.costs.len(),
+        r.seed
+    );
+    println!("{:>7} {:>12} {:>8}", "episode", "cost", "success");
+    for (i, (c, s)) in r.costs.iter().zip(&r.successes).enumerate() {
+        println!("{i:>7} {c:>12.4} {:>8}", if *s { "yes" } else { "no" });
+    }
+    println!(
+        "success rate {}/{} = {:.2}, median cost {:.4} (the run recorded {:.4} for trial {})",
+        r.successes.iter().filter(|&&s| s).count(),
+        r.successes.len(),
+        r.success_rate,
+        r.median_cost,
+        r.recorded_cost,
+        r.trial
+    );
+    println!("{}", serde_json::to_string(&r)?);
+    Ok(())
 }
 
 fn simulate(config: &Path, inputs: &Path, x0: Option<&str>, out: Option<&Path>) -> Result<()> {

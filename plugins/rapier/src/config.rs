@@ -30,7 +30,8 @@ pub const MAX_SUBSTEPS: usize = 100_000;
 ///
 /// Only `urdf` is required. Serialising gives back the table as written (with the
 /// defaults of `dt`, `substeps` and `gravity` filled in), so it rebuilds the same
-/// plant from the same file.
+/// plant from the same file. (A serialised [`UrdfPlant`](crate::UrdfPlant) writes
+/// `urdf` as the absolute path it read instead.)
 ///
 /// ```toml
 /// [plant]
@@ -46,7 +47,8 @@ pub const MAX_SUBSTEPS: usize = 100_000;
 pub struct UrdfPlantConfig {
     /// The URDF file, as written in the config. A relative path is resolved against
     /// the directory of the config file while it is loaded (against the working
-    /// directory otherwise); the path is stored and serialised as written.
+    /// directory otherwise); the path is stored as written, but a built
+    /// [`UrdfPlant`](crate::UrdfPlant) serialises the absolute path it read.
     pub urdf: PathBuf,
 
     /// The movable (prismatic, revolute and continuous) joints in state order. Must

@@ -25,11 +25,16 @@ use crate::world::{Settings, World};
 /// [`UrdfPlantConfig::richardson`]).
 ///
 /// A deserialised `UrdfPlant` is always fully built (the URDF is read and checked
-/// while the config is loaded); it serialises back to its config.
+/// while the config is loaded); it serialises back to its config, except that
+/// `urdf` becomes the absolute path of the file that was read: a run folder's
+/// `config.toml` then loads from any folder, not only beside the original config.
 #[derive(Debug, Deserialize)]
 #[serde(try_from = "UrdfPlantConfig")]
 pub struct UrdfPlant {
     config: UrdfPlantConfig,
+    /// The URDF file actually read (absolute when it was read from a file); what
+    /// `urdf` serialises as.
+    resolved: std::path::PathBuf,
     model: Model,
     layout: Layout,
     /// The simulation that holds the current state (with Richardson extrapolation:
@@ -54,7 +59,11 @@ impl UrdfPlant {
             source: e,
         })?;
         let name = path.display().to_string();
-        UrdfPlant::from_urdf_str(&source, &name, config)
+        let mut plant = UrdfPlant::from_urdf_str(&source, &name, config)?;
+        // Absolute, so that the serialised config does not depend on the working
+        // directory or on where it is written (a run folder's config.toml).
+        plant.resolved = std::fs::canonicalize(&path).unwrap_or(path);
+        Ok(plant)
     }
 
     /// Builds the plant from URDF text `urdf`; `source_name` names it in errors.
@@ -69,6 +78,7 @@ impl UrdfPlant {
         check_mass_matrix(&model, &world.mass_matrix(&model))?;
         let n = model.joints.len();
         Ok(UrdfPlant {
+            resolved: config.urdf.clone(),
             config,
             model,
             layout,
@@ -226,7 +236,9 @@ impl TryFrom<UrdfPlantConfig> for UrdfPlant {
 
 impl Serialize for UrdfPlant {
     fn serialize<S: Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
-        self.config.serialize(serializer)
+        let mut config = self.config.clone();
+        config.urdf = self.resolved.clone();
+        config.serialize(serializer)
     }
 }
 
@@ -275,6 +287,7 @@ impl Plant for UrdfPlant {
             .expect("the model built its worlds once, so it builds them again");
         Box::new(UrdfPlant {
             config: self.config.clone(),
+            resolved: self.resolved.clone(),
             model: self.model.clone(),
             layout: self.layout.clone(),
             world,

@@ -1,0 +1,163 @@
+//! `ebpilco apply`: replays a finished run's learned policy on a plant — the run's
+//! own or another config's `[plant]` — for a number of episodes, with the run's
+//! rollout settings (horizon, measurement noise, initial-state distribution),
+//! success criterion and reporting cost.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use ebpilco_api::Policy;
+use ebpilco_api::rollout::{closed_loop, sample_x0};
+use serde::Serialize;
+
+use crate::runner::trial_rng;
+use crate::stats::discover;
+use crate::stats::percentile::percentile;
+use crate::{ExperimentConfig, PlantTable};
+
+/// What to replay, where, and how often.
+#[derive(Debug, Clone)]
+pub struct ApplyOptions {
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// A config whose `[plant]` to use instead of the run's own.
+    pub plant: Option<PathBuf>,
+    /// Episodes.
+    pub episodes: usize,
+    /// Seed of the episodes (default: the run's seed).
+    pub seed: Option<u64>,
+    /// The trial whose policy to replay (default: the final one).
+    pub trial: Option<usize>,
+}
+
+/// The outcome of `apply`, printed as its JSON line.
+#[derive(Debug, Clone, Serialize)]
+pub struct ApplyReport {
+    /// The run folder.
+    pub run: String,
+    /// The trial whose policy was replayed.
+    pub trial: usize,
+    /// The plant's config (`None`: the run's own plant).
+    pub plant: Option<String>,
+    /// The seed of the episodes.
+    pub seed: u64,
+    /// The reporting cost of each episode (summed over its time steps).
+    pub costs: Vec<f64>,
+    /// Whether each episode met the success criterion.
+    pub successes: Vec<bool>,
+    /// Fraction of successful episodes.
+    pub success_rate: f64,
+    /// Median of `costs` (linear interpolation).
+    pub median_cost: f64,
+    /// The cost the run recorded for that trial (on its own plant, with whatever
+    /// exploration noise the stage added).
+    pub recorded_cost: f64,
+}
+
+/// Replays the policy and returns the report (printing nothing).
+pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
+    if opts.episodes == 0 {
+        bail!("--episodes must be positive");
+    }
+    let dir = &opts.run_dir;
+    let config_file = dir.join("config.toml");
+    if !config_file.is_file() {
+        bail!("{}: no such file; RUN_DIR must be a folder written by `ebpilco run`", config_file.display());
+    }
+    let cfg = ExperimentConfig::load(&config_file)?;
+    let run = discover::read_run(dir)?;
+    let trial = match opts.trial {
+        Some(t) => {
+            if t >= run.expected_trials {
+                bail!("--trial {t}: the run has trials 0 to {}", run.expected_trials.saturating_sub(1));
+            }
+            t
+        }
+        None => {
+            if !run.is_complete() {
+                bail!(
+                    "{}: the run is incomplete ({} of {} trials); finish it with `ebpilco run --resume` or pick a finished one with --trial",
+                    dir.display(),
+                    run.trials.len(),
+                    run.expected_trials
+                );
+            }
+            run.expected_trials - 1
+        }
+    };
+    let trial_dir = dir.join(format!("trial_{trial:03}"));
+    let Some(recorded) = run.trials.iter().find(|t| t.trial == trial) else {
+        bail!("{}: trial {trial} has not finished", trial_dir.display());
+    };
+    let policy_file = trial_dir.join("policy.json");
+    let text = std::fs::read_to_string(&policy_file).with_context(|| {
+        format!(
+            "{}: cannot read (trial {trial}, {}, may not have applied a policy)",
+            policy_file.display(),
+            recorded.stage
+        )
+    })?;
+    let policy: Box<dyn Policy> =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a policy", policy_file.display()))?;
+    let own = cfg.plant.spec();
+    let mut plant = match &opts.plant {
+        Some(p) => PlantTable::load(p)?,
+        None => cfg.plant,
+    };
+    let spec = plant.spec();
+    if own.state_names != spec.state_names || own.input_names != spec.input_names || own.dt != spec.dt {
+        bail!(
+            "{}: its plant (states {:?}, inputs {:?}, dt {}) does not match the run's (states {:?}, inputs {:?}, dt {})",
+            opts.plant.as_deref().unwrap_or(Path::new("plant")).display(),
+            spec.state_names,
+            spec.input_names,
+            spec.dt,
+            own.state_names,
+            own.input_names,
+            own.dt
+        );
+    }
+    let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
+    let x_mean = cfg.rollout.mean(&plant.rest_state());
+    let seed = opts.seed.unwrap_or(cfg.seed);
+    let nu = spec.input_dim();
+    let (mut costs, mut successes) = (Vec::new(), Vec::new());
+    for episode in 0..opts.episodes {
+        // Episode k draws from stream k of the seed, like trial k of a run.
+        let mut rng = trial_rng(seed, episode);
+        let x0 = sample_x0(&x_mean, cfg.rollout.x0_var, &mut rng);
+        let rollout = closed_loop(
+            plant.as_mut(),
+            &x0,
+            steps,
+            cfg.rollout.noise_std,
+            &mut rng,
+            |y, t, _| {
+                let mut u = vec![0.0; nu];
+                policy.act(y, t, &mut u)?;
+                Ok(u)
+            },
+        )
+        .with_context(|| format!("episode {episode}"))?;
+        let zero = vec![0.0; nu];
+        let cost: f64 = rollout
+            .true_states
+            .iter()
+            .enumerate()
+            .map(|(t, x)| cfg.report_cost.value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u)))
+            .sum();
+        costs.push(cost);
+        successes.push(cfg.success.evaluate(&rollout.true_states, spec.dt));
+    }
+    Ok(ApplyReport {
+        run: dir.display().to_string(),
+        trial,
+        plant: opts.plant.as_ref().map(|p| p.display().to_string()),
+        seed,
+        success_rate: successes.iter().filter(|&&s| s).count() as f64 / successes.len() as f64,
+        median_cost: percentile(&costs, 50.0).unwrap_or(f64::NAN),
+        costs,
+        successes,
+        recorded_cost: recorded.cost,
+    })
+}

@@ -1,0 +1,184 @@
+//! `trajectory_<method>_seed<N>.png`: a run's final trial on the plant (the cart
+//! position, the pole angle and the input over time, from `trajectory.csv`)
+//! against the model's particle prediction (mean and 5–95 percentile band).
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use ebpilco_api::{DynamicsModel, Policy};
+use plotters::prelude::*;
+
+use super::draw::{colour, err, padded, write_png};
+use crate::ExperimentConfig;
+use crate::prediction::{Particles, predict_particles};
+use crate::stats::discover::RunRecord;
+use crate::stats::percentile::percentile;
+
+/// `trajectory.csv` read back: its header and rows (blank cells as NaN).
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .with_context(|| format!("{}: empty", path.display()))?
+        .split(',')
+        .map(String::from)
+        .collect();
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let row = line
+            .split(',')
+            .map(|c| if c.is_empty() { Ok(f64::NAN) } else { c.parse::<f64>() })
+            .collect::<Result<Vec<f64>, _>>()
+            .with_context(|| format!("{}:{}: not a row of numbers", path.display(), i + 2))?;
+        if row.len() != header.len() {
+            bail!("{}:{}: expected {} columns", path.display(), i + 2, header.len());
+        }
+        rows.push(row);
+    }
+    Ok((header, rows))
+}
+
+fn load<T: ?Sized>(path: &Path) -> Result<Box<T>>
+where
+    Box<T>: serde::de::DeserializeOwned,
+{
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: cannot deserialise", path.display()))
+}
+
+/// One panel: the plant's values, and the prediction's mean and band.
+struct Panel {
+    name: String,
+    plant: Vec<(f64, f64)>,
+    mean: Vec<(f64, f64)>,
+    band: Vec<(f64, f64, f64)>,
+}
+
+fn panel(name: &str, times: &[f64], plant: Vec<f64>, particles: &Particles, i: usize, input: bool) -> Panel {
+    let steps = if input { particles.inputs.len() } else { particles.states.len() };
+    let (mut mean, mut band) = (Vec::new(), Vec::new());
+    for t in 0..steps.min(times.len()) {
+        let col = particles.column(t, i, input);
+        let m = col.iter().sum::<f64>() / col.len() as f64;
+        mean.push((times[t], m));
+        band.push((
+            times[t],
+            percentile(&col, 5.0).unwrap_or(m),
+            percentile(&col, 95.0).unwrap_or(m),
+        ));
+    }
+    Panel {
+        name: name.to_string(),
+        plant: times
+            .iter()
+            .zip(plant)
+            .filter(|(_, v)| v.is_finite())
+            .map(|(&t, v)| (t, v))
+            .collect(),
+        mean,
+        band,
+    }
+}
+
+/// Plots the final trial of `run` (colour of method `m`) into `file`.
+pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path) -> Result<()> {
+    if !run.is_complete() {
+        bail!("the run is incomplete ({} of {} trials)", run.trials.len(), run.expected_trials);
+    }
+    let last = run.expected_trials - 1;
+    let trial = run.dir.join(format!("trial_{last:03}"));
+    let (model_file, policy_file) = (trial.join("model.json"), trial.join("policy.json"));
+    for f in [&model_file, &policy_file] {
+        if !f.is_file() {
+            bail!("the final trial has no {}", f.display());
+        }
+    }
+    let cfg = ExperimentConfig::load(&run.dir.join("config.toml"))?;
+    let spec = cfg.plant.spec();
+    let model: Box<dyn DynamicsModel> = load(&model_file)?;
+    let policy: Box<dyn Policy> = load(&policy_file)?;
+    let (header, rows) = read_csv(&trial.join("trajectory.csv"))?;
+    let col = |name: &str| -> Result<Vec<f64>> {
+        let j = header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column {name}", trial.join("trajectory.csv").display()))?;
+        Ok(rows.iter().map(|r| r[j]).collect())
+    };
+    let times = col("t")?;
+    let steps = rows.len().saturating_sub(1);
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let pred = predict_particles(model.as_ref(), policy.as_ref(), &x0, cfg.rollout.x0_var, steps, particles, seed)
+        .with_context(|| format!("predicting with {}", model_file.display()))?;
+    let (p, th) = (cfg.success.position, cfg.success.angle);
+    let (p_name, th_name, u_name) = (
+        spec.state_names[p].clone(),
+        spec.state_names[th].clone(),
+        spec.input_names[0].clone(),
+    );
+    let panels = [
+        panel(&p_name, &times, col(&p_name)?, &pred, p, false),
+        panel(&th_name, &times, col(&th_name)?, &pred, th, false),
+        panel(&u_name, &times, col(&u_name)?, &pred, 0, true),
+    ];
+    let title = format!(
+        "{} seed {}: trial {last} on the plant vs the model's {particles}-particle prediction",
+        run.method, run.seed
+    );
+    let t_end = times.last().copied().unwrap_or(1.0);
+    write_png(file, |tmp| {
+        let root = BitMapBackend::new(tmp, (1000, 900)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let root = root.titled(&title, ("sans-serif", 20)).map_err(err)?;
+        let c = colour(m);
+        for (area, pn) in root.split_evenly((3, 1)).iter().zip(&panels) {
+            let values = pn
+                .plant
+                .iter()
+                .map(|v| v.1)
+                .chain(pn.band.iter().flat_map(|b| [b.1, b.2]));
+            let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+            let (lo, hi) = padded(lo, hi);
+            let mut chart = ChartBuilder::on(area)
+                .margin(10)
+                .x_label_area_size(32)
+                .y_label_area_size(64)
+                .build_cartesian_2d(0.0..t_end, lo..hi)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("t [s]")
+                .y_desc(pn.name.as_str())
+                .draw()
+                .map_err(err)?;
+            let mut band: Vec<(f64, f64)> = pn.band.iter().map(|b| (b.0, b.2)).collect();
+            band.extend(pn.band.iter().rev().map(|b| (b.0, b.1)));
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
+                .map_err(err)?
+                .label("model: 5–95 % of particles")
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], c.mix(0.2).filled()));
+            chart
+                .draw_series(LineSeries::new(pn.mean.clone(), c.stroke_width(2)))
+                .map_err(err)?
+                .label("model: particle mean")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            chart
+                .draw_series(LineSeries::new(pn.plant.clone(), BLACK.stroke_width(2)))
+                .map_err(err)?
+                .label("plant")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+        Ok(())
+    })
+}

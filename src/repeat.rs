@@ -1,0 +1,252 @@
+//! `ebpilco repeat`: independent seeds of one or more configs, run in parallel as
+//! child processes of this binary (`ebpilco run CONFIG --seed N --out DIR`), each
+//! into its own folder `OUT/<config stem>/seed<N>`, then aggregated.
+//!
+//! Child processes rather than threads: each run keeps its own rayon pool, its own
+//! progress, log and exit status, and one crashing run cannot take the others down.
+//! The folder on disk is the state: a seed whose folder holds every trial's
+//! `state.json` is skipped, a partial one is continued with `--resume`, so a killed
+//! `repeat` started again loses no finished trial.
+
+use std::collections::VecDeque;
+use std::fs::OpenOptions;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Mutex, mpsc};
+
+use anyhow::{Context, Result, bail};
+
+use crate::ExperimentConfig;
+use crate::seeds::Shard;
+use crate::stats::aggregate::{self, RunStats};
+use crate::stats::discover;
+
+/// What `repeat` runs and where.
+#[derive(Debug, Clone)]
+pub struct RepeatOptions {
+    /// Experiment configs, one method each.
+    pub configs: Vec<PathBuf>,
+    /// Seeds of every config.
+    pub seeds: Vec<u64>,
+    /// Child processes at once.
+    pub jobs: usize,
+    /// rayon threads inside each child (`RAYON_NUM_THREADS`).
+    pub threads_per_run: usize,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Only this shard of the seed list.
+    pub shard: Option<Shard>,
+}
+
+/// One seed of one config.
+#[derive(Debug, Clone)]
+struct Job {
+    config: PathBuf,
+    stem: String,
+    seed: u64,
+    dir: PathBuf,
+    resume: bool,
+}
+
+/// How a job ended.
+enum Outcome {
+    Done,
+    Failed(String),
+}
+
+/// How far the run in `dir` got: complete trials counted by their `state.json`
+/// (the runner writes it last), up to `total`.
+fn complete_trials(dir: &Path, total: usize) -> usize {
+    (0..total)
+        .take_while(|t| dir.join(format!("trial_{t:03}/state.json")).is_file())
+        .count()
+}
+
+/// The file stem of `config` (the method's name).
+pub fn config_stem(config: &Path) -> Result<String> {
+    config
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .filter(|s| !s.is_empty())
+        .with_context(|| format!("{}: a config needs a file name", config.display()))
+}
+
+/// Runs every seed of every config (skipping finished ones), prints one line per
+/// seed, aggregates everything under `opts.out`, and fails at the end if any seed
+/// failed.
+pub fn repeat(opts: &RepeatOptions) -> Result<()> {
+    if opts.jobs == 0 || opts.threads_per_run == 0 {
+        bail!("--jobs and --threads-per-run must be positive");
+    }
+    let seeds = match opts.shard {
+        Some(shard) => shard.select(&opts.seeds),
+        None => opts.seeds.clone(),
+    };
+    let mut jobs = Vec::new();
+    let mut skipped = Vec::new();
+    let mut stems: Vec<String> = Vec::new();
+    for config in &opts.configs {
+        // Every config is checked before any work starts.
+        let cfg = ExperimentConfig::load(config)?;
+        let total: usize = cfg.stages.iter().map(|s| s.trials()).sum();
+        let stem = config_stem(config)?;
+        if stems.contains(&stem) {
+            bail!("two configs are named {stem}: their runs would share {}", opts.out.join(&stem).display());
+        }
+        stems.push(stem.clone());
+        for &seed in &seeds {
+            let dir = opts.out.join(&stem).join(format!("seed{seed}"));
+            let done = complete_trials(&dir, total);
+            let job = Job {
+                config: config.clone(),
+                stem: stem.clone(),
+                seed,
+                dir,
+                resume: done > 0,
+            };
+            if total > 0 && done == total {
+                skipped.push(job);
+            } else {
+                jobs.push(job);
+            }
+        }
+    }
+    println!(
+        "{} run(s) of {} config(s) into {}: {} to run, {} already complete; {} at once",
+        jobs.len() + skipped.len(),
+        opts.configs.len(),
+        opts.out.display(),
+        jobs.len(),
+        skipped.len(),
+        opts.jobs.min(jobs.len().max(1))
+    );
+    println!(
+        "{:<24} {:>6} {:>12} {:>8} {:>14} {:>10}",
+        "method", "seed", "final cost", "success", "first success", "seconds"
+    );
+    for job in &skipped {
+        println!("{}", seed_line(job, "(already complete)"));
+    }
+    let failures = run_all(jobs, opts)?;
+    let failed = || format!("{} run(s) failed:\n  {}", failures.len(), failures.join("\n  "));
+    let methods = match discover::find_runs(std::slice::from_ref(&opts.out)) {
+        Ok(m) => m,
+        Err(e) if !failures.is_empty() => bail!("{}\n(nothing to aggregate: {e:#})", failed()),
+        Err(e) => return Err(e),
+    };
+    let md = aggregate::write(&aggregate::aggregate(&methods), &opts.out)?;
+    println!();
+    print!("{md}");
+    println!(
+        "\nsummary: {}, {}",
+        opts.out.join("summary.json").display(),
+        opts.out.join("summary.md").display()
+    );
+    if !failures.is_empty() {
+        bail!("{}", failed());
+    }
+    Ok(())
+}
+
+/// Runs the jobs, `opts.jobs` at a time, printing a line as each ends; returns the
+/// failures (seed and log).
+fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
+    let exe = std::env::current_exe().context("finding the ebpilco binary to run the seeds")?;
+    let workers = opts.jobs.min(jobs.len());
+    let queue = Mutex::new(VecDeque::from(jobs));
+    let (tx, rx) = mpsc::channel::<(Job, Outcome)>();
+    let mut failures = Vec::new();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            let tx = tx.clone();
+            let (queue, exe) = (&queue, &exe);
+            scope.spawn(move || {
+                loop {
+                    let Some(job) = queue.lock().map(|mut q| q.pop_front()).unwrap_or(None) else {
+                        break;
+                    };
+                    let outcome = run_child(exe, &job, opts.threads_per_run);
+                    if tx.send((job, outcome)).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for (job, outcome) in rx {
+            match outcome {
+                Outcome::Done => println!("{}", seed_line(&job, "")),
+                Outcome::Failed(why) => {
+                    let line = format!(
+                        "{} seed {}: {why}; log: {}",
+                        job.stem,
+                        job.seed,
+                        job.dir.join("log.txt").display()
+                    );
+                    println!("{:<24} {:>6} FAILED ({why}), log: {}", job.stem, job.seed, job.dir.join("log.txt").display());
+                    failures.push(line);
+                }
+            }
+        }
+    });
+    Ok(failures)
+}
+
+/// Runs one seed as `ebpilco run`, its output appended to `log.txt` in its folder.
+fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
+    let attempt = || -> Result<Outcome> {
+        std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
+        let log_path = job.dir.join("log.txt");
+        let mut log = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .with_context(|| format!("opening {}", log_path.display()))?;
+        let mut cmd = Command::new(exe);
+        cmd.arg("run")
+            .arg(&job.config)
+            .arg("--seed")
+            .arg(job.seed.to_string())
+            .arg("--out")
+            .arg(&job.dir);
+        if job.resume {
+            cmd.arg("--resume");
+        }
+        writeln!(log, "$ {cmd:?} (RAYON_NUM_THREADS={threads})").with_context(|| format!("writing {}", log_path.display()))?;
+        let status = cmd
+            .env("RAYON_NUM_THREADS", threads.to_string())
+            .stdin(Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .status()
+            .with_context(|| format!("starting {}", exe.display()))?;
+        Ok(if status.success() {
+            Outcome::Done
+        } else {
+            Outcome::Failed(format!("exited with {status}"))
+        })
+    };
+    attempt().unwrap_or_else(|e| Outcome::Failed(format!("{e:#}")))
+}
+
+/// `method seed final-cost success first-success seconds` from the seed's summary.
+fn seed_line(job: &Job, note: &str) -> String {
+    match discover::read_run(&job.dir) {
+        Ok(run) => {
+            let s = RunStats::of(&run);
+            format!(
+                "{:<24} {:>6} {:>12.4} {:>8} {:>14} {:>10.1} {note}",
+                job.stem,
+                job.seed,
+                s.final_cost,
+                if s.final_success { "yes" } else { "no" },
+                s.first_success.map_or("-".into(), |t| t.to_string()),
+                s.seconds
+            )
+            .trim_end()
+            .to_string()
+        }
+        Err(e) => format!("{:<24} {:>6} cannot read the run: {e:#}", job.stem, job.seed),
+    }
+}

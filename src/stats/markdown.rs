@@ -1,0 +1,76 @@
+//! `summary.md`: the aggregate as Markdown tables.
+
+use std::fmt::Write as _;
+
+use super::aggregate::Aggregate;
+use super::percentile::Distribution;
+
+/// The Markdown of an aggregate: one time-to-solve table over the methods, then per
+/// method its seeds and a table per trial.
+pub fn render(agg: &Aggregate) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# Results over seeds\n");
+    let _ = writeln!(
+        md,
+        "Cost: the reporting cost summed over a trial's time steps. Percentiles p5/p95: {}. \
+         Time to solve: wall-clock seconds of the trials up to and including the first successful one.\n",
+        agg.percentiles
+    );
+    let _ = writeln!(md, "## Time to solve\n");
+    let _ = writeln!(
+        md,
+        "| method | runs | solved | median s | p5 s | p95 s | min s | max s | median first successful trial |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for m in &agg.methods {
+        let t = &m.time_to_solve;
+        let s = |f: fn(&Distribution) -> f64| t.seconds.as_ref().map_or("–".into(), |d| format!("{:.1}", f(d)));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            m.method,
+            t.runs,
+            t.solved,
+            s(|d| d.median),
+            s(|d| d.p5),
+            s(|d| d.p95),
+            s(|d| d.min),
+            s(|d| d.max),
+            t.trial.as_ref().map_or("–".into(), |d| format!("{}", d.median)),
+        );
+    }
+    for m in &agg.methods {
+        let _ = writeln!(md, "\n## {}\n", m.method);
+        let seeds: Vec<String> = m.seeds.iter().map(u64::to_string).collect();
+        let _ = writeln!(
+            md,
+            "{} complete run(s) of {} trial(s); seeds {}.",
+            m.seeds.len(),
+            m.trials_per_run,
+            if seeds.is_empty() { "–".into() } else { seeds.join(", ") }
+        );
+        for r in &m.incomplete {
+            let _ = writeln!(
+                md,
+                "Incomplete, left out: seed {} ({} of {} trials) in {}.",
+                r.seed, r.trials_done, m.trials_per_run, r.dir
+            );
+        }
+        if m.per_trial.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            md,
+            "\n| trial | stage | success rate | median cost | p5 cost | p95 cost |"
+        );
+        let _ = writeln!(md, "|---:|---|---:|---:|---:|---:|");
+        for t in &m.per_trial {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {}/{} | {:.3} | {:.3} | {:.3} |",
+                t.trial, t.stage, t.successes, t.cost.n, t.cost.median, t.cost.p5, t.cost.p95
+            );
+        }
+    }
+    md
+}
