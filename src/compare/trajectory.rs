@@ -132,7 +132,7 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
         root.fill(&WHITE).map_err(err)?;
         let root = root.titled(&title, ("sans-serif", 20)).map_err(err)?;
         let c = colour(m);
-        for (area, pn) in root.split_evenly((3, 1)).iter().zip(&panels) {
+        for (k, (area, pn)) in root.split_evenly((3, 1)).iter().zip(&panels).enumerate() {
             let values = pn
                 .plant
                 .iter()
@@ -169,9 +169,12 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
                 .map_err(err)?
                 .label("plant")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            if k > 0 {
+                continue; // one legend, on the first panel, says it for all three
+            }
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
+                .position(SeriesLabelPosition::UpperRight)
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 13))
