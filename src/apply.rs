@@ -62,14 +62,20 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let dir = &opts.run_dir;
     let config_file = dir.join("config.toml");
     if !config_file.is_file() {
-        bail!("{}: no such file; RUN_DIR must be a folder written by `ebpilco run`", config_file.display());
+        bail!(
+            "{}: no such file; RUN_DIR must be a folder written by `ebpilco run`",
+            config_file.display()
+        );
     }
     let cfg = ExperimentConfig::load(&config_file)?;
     let run = discover::read_run(dir)?;
     let trial = match opts.trial {
         Some(t) => {
             if t >= run.expected_trials {
-                bail!("--trial {t}: the run has trials 0 to {}", run.expected_trials.saturating_sub(1));
+                bail!(
+                    "--trial {t}: the run has trials 0 to {}",
+                    run.expected_trials.saturating_sub(1)
+                );
             }
             t
         }
@@ -144,7 +150,10 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
             .true_states
             .iter()
             .enumerate()
-            .map(|(t, x)| cfg.report_cost.value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u)))
+            .map(|(t, x)| {
+                cfg.report_cost
+                    .value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u))
+            })
             .sum();
         costs.push(cost);
         successes.push(cfg.success.evaluate(&rollout.true_states, spec.dt));

@@ -5,15 +5,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use ebpilco::fsutil::write_atomic;
-use ebpilco::progress::ProgressLine;
-use ebpilco::runner::Runner;
-use ebpilco::table::{Table, parse_vector};
 use ebpilco::apply::ApplyOptions;
 use ebpilco::compare::{CompareOptions, compare};
+use ebpilco::fsutil::write_atomic;
+use ebpilco::progress::ProgressLine;
 use ebpilco::repeat::{RepeatOptions, repeat};
+use ebpilco::runner::Runner;
 use ebpilco::seeds::{Shard, parse_seed_list, parse_seeds};
 use ebpilco::stats::{aggregate, discover};
+use ebpilco::table::{Table, parse_vector};
 use ebpilco::{ExperimentConfig, ModelTable, PlantTable, bench, model_io, plugins, simulation};
 
 /// Model-based RL with Gaussian-process dynamics: EB-MC-PILCO, MC-PILCO, GP-iLQR.
@@ -369,10 +369,15 @@ fn aggregate_runs(dirs: &[PathBuf], out: Option<PathBuf>) -> Result<()> {
     let out = match (out, dirs) {
         (Some(out), _) => out,
         (None, [dir]) if !discover::is_run_dir(dir) => dir.clone(),
-        _ => bail!("--out is needed with several DIRs or a single run folder (its own summary.json must stay)"),
+        _ => {
+            bail!("--out is needed with several DIRs or a single run folder (its own summary.json must stay)")
+        }
     };
     if discover::is_run_dir(&out) {
-        bail!("--out {}: a run folder; its summary.json must not be overwritten", out.display());
+        bail!(
+            "--out {}: a run folder; its summary.json must not be overwritten",
+            out.display()
+        );
     }
     let methods = discover::find_runs(dirs)?;
     print!("{}", aggregate::write(&aggregate::aggregate(&methods), &out)?);

@@ -92,7 +92,10 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
         let total: usize = cfg.stages.iter().map(|s| s.trials()).sum();
         let stem = config_stem(config)?;
         if stems.contains(&stem) {
-            bail!("two configs are named {stem}: their runs would share {}", opts.out.join(&stem).display());
+            bail!(
+                "two configs are named {stem}: their runs would share {}",
+                opts.out.join(&stem).display()
+            );
         }
         stems.push(stem.clone());
         for &seed in &seeds {
@@ -162,10 +165,7 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
             let tx = tx.clone();
             let (queue, exe) = (&queue, &exe);
             scope.spawn(move || {
-                loop {
-                    let Some(job) = queue.lock().map(|mut q| q.pop_front()).unwrap_or(None) else {
-                        break;
-                    };
+                while let Some(job) = next_job(queue) {
                     let outcome = run_child(exe, &job, opts.threads_per_run);
                     if tx.send((job, outcome)).is_err() {
                         break;
@@ -184,13 +184,23 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
                         job.seed,
                         job.dir.join("log.txt").display()
                     );
-                    println!("{:<24} {:>6} FAILED ({why}), log: {}", job.stem, job.seed, job.dir.join("log.txt").display());
+                    println!(
+                        "{:<24} {:>6} FAILED ({why}), log: {}",
+                        job.stem,
+                        job.seed,
+                        job.dir.join("log.txt").display()
+                    );
                     failures.push(line);
                 }
             }
         }
     });
     Ok(failures)
+}
+
+/// The next job; the queue's lock is released before the job runs.
+fn next_job(queue: &Mutex<VecDeque<Job>>) -> Option<Job> {
+    queue.lock().ok()?.pop_front()
 }
 
 /// Runs one seed as `ebpilco run`, its output appended to `log.txt` in its folder.
@@ -213,7 +223,8 @@ fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
         if job.resume {
             cmd.arg("--resume");
         }
-        writeln!(log, "$ {cmd:?} (RAYON_NUM_THREADS={threads})").with_context(|| format!("writing {}", log_path.display()))?;
+        writeln!(log, "$ {cmd:?} (RAYON_NUM_THREADS={threads})")
+            .with_context(|| format!("writing {}", log_path.display()))?;
         let status = cmd
             .env("RAYON_NUM_THREADS", threads.to_string())
             .stdin(Stdio::null())

@@ -17,9 +17,10 @@ fn json(path: &Path) -> serde_json::Value {
 /// GP-iLQR shortened to three trials of 1.5 s, written into `dir` as `short.toml`.
 fn short_gp_ilqr(dir: &Path) -> PathBuf {
     let base = std::fs::read_to_string(Path::new(ROOT).join("models/cartpole/gp-ilqr.toml")).unwrap();
-    let short = base
-        .replace("horizon = 3.0", "horizon = 1.5")
-        .replace("type = \"IlqrExploration\"\ntrials = 5", "type = \"IlqrExploration\"\ntrials = 2");
+    let short = base.replace("horizon = 3.0", "horizon = 1.5").replace(
+        "type = \"IlqrExploration\"\ntrials = 5",
+        "type = \"IlqrExploration\"\ntrials = 2",
+    );
     assert!(short.contains("horizon = 1.5") && short.contains("trials = 2"));
     let path = dir.join("short.toml");
     std::fs::write(&path, short).unwrap();
@@ -36,7 +37,9 @@ fn without_seconds(v: &serde_json::Value) -> serde_json::Value {
                 .map(|(k, v)| (k.clone(), without_seconds(v)))
                 .collect(),
         ),
-        serde_json::Value::Array(items) => serde_json::Value::Array(items.iter().map(without_seconds).collect()),
+        serde_json::Value::Array(items) => {
+            serde_json::Value::Array(items.iter().map(without_seconds).collect())
+        }
         other => other.clone(),
     }
 }
@@ -53,38 +56,101 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = short_gp_ilqr(tmp.path());
     let (one, sharded) = (tmp.path().join("one"), tmp.path().join("sharded"));
-    let text = ok(&ebpilco(&["repeat", s(&cfg), "--seeds", "1..=3", "--jobs", "2", "--out", s(&one)]));
+    let text = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--jobs",
+        "2",
+        "--out",
+        s(&one),
+    ]));
     println!("{text}");
     assert!(text.contains("| short | 3 |"), "{text}");
     for seed in 1..=3 {
-        assert!(one.join(format!("short/seed{seed}/trial_002/state.json")).is_file());
+        assert!(
+            one.join(format!("short/seed{seed}/trial_002/state.json"))
+                .is_file()
+        );
         assert!(one.join(format!("short/seed{seed}/log.txt")).is_file());
     }
 
     // Seed 3 (shard 1) was interrupted after one trial: the shard continues it.
     let partial = sharded.join("short/seed3");
-    ok(&ebpilco(&["run", s(&cfg), "--seed", "3", "--out", s(&partial), "--max-trials", "1"]));
-    let a = ok(&ebpilco(&["repeat", s(&cfg), "--seeds", "1..4", "--shard", "1/2", "--out", s(&sharded)]));
+    ok(&ebpilco(&[
+        "run",
+        s(&cfg),
+        "--seed",
+        "3",
+        "--out",
+        s(&partial),
+        "--max-trials",
+        "1",
+    ]));
+    let a = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..4",
+        "--shard",
+        "1/2",
+        "--out",
+        s(&sharded),
+    ]));
     assert!(a.contains("2 to run") && !a.contains("short/seed2"), "{a}");
-    ok(&ebpilco(&["repeat", s(&cfg), "--seeds", "1,2,3", "--shard", "2/2", "--out", s(&sharded)]));
+    ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1,2,3",
+        "--shard",
+        "2/2",
+        "--out",
+        s(&sharded),
+    ]));
     let log = std::fs::read_to_string(partial.join("log.txt")).unwrap();
     assert!(log.contains("--resume"), "{log}");
     let md = ok(&ebpilco(&["aggregate", s(&sharded)]));
     assert!(md.contains("seeds 1, 2, 3."), "{md}");
-    let (x, y) = (json(&one.join("summary.json")), json(&sharded.join("summary.json")));
+    let (x, y) = (
+        json(&one.join("summary.json")),
+        json(&sharded.join("summary.json")),
+    );
     assert_eq!(without_seconds(&x), without_seconds(&y));
     assert_eq!(x["methods"][0]["seeds"], serde_json::json!([1, 2, 3]));
     assert_eq!(x["methods"][0]["per_trial"].as_array().unwrap().len(), 3);
     // Per-seed costs are the runs' own.
     let run1 = json(&one.join("short/seed1/summary.json"));
-    assert_eq!(x["methods"][0]["runs"][0]["final_cost"], run1["trials"][2]["cost"]);
-    assert!(std::fs::read_to_string(one.join("summary.md")).unwrap().contains("| trial | stage |"));
+    assert_eq!(
+        x["methods"][0]["runs"][0]["final_cost"],
+        run1["trials"][2]["cost"]
+    );
+    assert!(
+        std::fs::read_to_string(one.join("summary.md"))
+            .unwrap()
+            .contains("| trial | stage |")
+    );
 
-    let again = ok(&ebpilco(&["repeat", s(&cfg), "--seeds", "1..=3", "--out", s(&one)]));
+    let again = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--out",
+        s(&one),
+    ]));
     assert!(again.contains("0 to run, 3 already complete"), "{again}");
 
     let plots = tmp.path().join("plots");
-    let text = ok(&ebpilco(&["compare", s(&one), "--out", s(&plots), "--particles", "100"]));
+    let text = ok(&ebpilco(&[
+        "compare",
+        s(&one),
+        "--out",
+        s(&plots),
+        "--particles",
+        "100",
+    ]));
     for name in [
         "cost_per_trial.png",
         "time_to_solve.png",
@@ -118,17 +184,29 @@ fn bad_seeds_and_shards_are_named() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let cases = [
-        (vec!["--seeds", "1..x"], "--seeds: \"x\" is not a seed; expected seeds like `1..=20`"),
+        (
+            vec!["--seeds", "1..x"],
+            "--seeds: \"x\" is not a seed; expected seeds like `1..=20`",
+        ),
         (vec!["--seeds", "5..=2"], "--seeds: the range \"5..=2\" is empty"),
         (vec!["--seeds", "1,1"], "--seeds: seed 1 appears twice"),
-        (vec!["--seeds", "1..=3", "--shard", "3/2"], "--shard: \"3/2\" is out of range; expected `i/n`"),
-        (vec!["--seeds", "1..=3", "--shard", "two"], "--shard: \"two\" is not of the form i/n"),
+        (
+            vec!["--seeds", "1..=3", "--shard", "3/2"],
+            "--shard: \"3/2\" is out of range; expected `i/n`",
+        ),
+        (
+            vec!["--seeds", "1..=3", "--shard", "two"],
+            "--shard: \"two\" is not of the form i/n",
+        ),
     ];
     for (args, expected) in cases {
         let mut all = vec!["repeat", "models/cartpole/gp-ilqr.toml", "--out", s(&out)];
         all.extend(&args);
         let err = stderr(&ebpilco(&all));
-        assert!(err.contains(expected) && !err.contains("panicked"), "{args:?}: {err}");
+        assert!(
+            err.contains(expected) && !err.contains("panicked"),
+            "{args:?}: {err}"
+        );
         assert!(!out.exists(), "{args:?}: work started");
     }
     let err = stderr(&ebpilco(&["aggregate", s(tmp.path())]));
@@ -139,7 +217,9 @@ fn bad_seeds_and_shards_are_named() {
 fn true_model_run_config(plant: &str) -> String {
     let base = std::fs::read_to_string(Path::new(ROOT).join("models/cartpole/ilqr-true-model.toml")).unwrap();
     let base = base.replace("[plant]\ntype = \"CartPoleOde\"\n", plant);
-    format!("{base}\n[[stages]]\ntype = \"IlqrExploration\"\ntrials = 1\nnoise = false\nrandom_first = false\n")
+    format!(
+        "{base}\n[[stages]]\ntype = \"IlqrExploration\"\ntrials = 1\nnoise = false\nrandom_first = false\n"
+    )
 }
 
 /// A policy learned on the ODE replays on the ODE (cost close to the run's) and on
@@ -152,8 +232,11 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
     std::fs::write(&cfg, true_model_run_config("[plant]\ntype = \"CartPoleOde\"\n")).unwrap();
     let run = tmp.path().join("runs/true-seed1");
     ok(&ebpilco(&["run", s(&cfg), "--out", s(&run)]));
-    let recorded = json(&run.join("summary.json"))["trials"][0]["cost"].as_f64().unwrap();
-    let report = |text: &str| -> serde_json::Value { serde_json::from_str(text.lines().last().unwrap()).unwrap() };
+    let recorded = json(&run.join("summary.json"))["trials"][0]["cost"]
+        .as_f64()
+        .unwrap();
+    let report =
+        |text: &str| -> serde_json::Value { serde_json::from_str(text.lines().last().unwrap()).unwrap() };
 
     let own = ok(&ebpilco(&["apply", s(&run), "--episodes", "5"]));
     println!("{own}");
@@ -162,7 +245,10 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
     assert_eq!(r["success_rate"], 1.0, "{own}");
     let median = r["median_cost"].as_f64().unwrap();
     // Same plant, only the initial state and the measurement noise drawn anew.
-    assert!((median - recorded).abs() < 0.05 * recorded, "{median} vs {recorded}");
+    assert!(
+        (median - recorded).abs() < 0.05 * recorded,
+        "{median} vs {recorded}"
+    );
 
     let rapier = ok(&ebpilco(&[
         "apply",
@@ -178,13 +264,21 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
     let r = report(&rapier);
     assert_eq!(r["seed"], 7);
     assert_eq!(r["success_rate"], 1.0, "{rapier}");
-    assert!((r["median_cost"].as_f64().unwrap() - recorded).abs() < 0.1 * recorded, "{rapier}");
+    assert!(
+        (r["median_cost"].as_f64().unwrap() - recorded).abs() < 0.1 * recorded,
+        "{rapier}"
+    );
 
     // A run on the rapier plant from a config whose URDF path is relative to it.
     let cfg_dir = tmp.path().join("cfg");
     std::fs::create_dir_all(&cfg_dir).unwrap();
-    std::fs::copy(Path::new(ROOT).join("models/cartpole/cartpole.urdf"), cfg_dir.join("cartpole.urdf")).unwrap();
-    let rapier_table = std::fs::read_to_string(Path::new(ROOT).join("models/cartpole/simulate-rapier.toml")).unwrap();
+    std::fs::copy(
+        Path::new(ROOT).join("models/cartpole/cartpole.urdf"),
+        cfg_dir.join("cartpole.urdf"),
+    )
+    .unwrap();
+    let rapier_table =
+        std::fs::read_to_string(Path::new(ROOT).join("models/cartpole/simulate-rapier.toml")).unwrap();
     let rcfg = cfg_dir.join("rapier.toml");
     std::fs::write(&rcfg, true_model_run_config(&rapier_table)).unwrap();
     let rrun = tmp.path().join("runs/rapier-seed1");
@@ -196,18 +290,51 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
 
     // Incomplete runs are reported, not averaged.
     let two = tmp.path().join("two.toml");
-    std::fs::write(&two, true_model_run_config("[plant]\ntype = \"CartPoleOde\"\n").replace("trials = 1", "trials = 2")).unwrap();
+    std::fs::write(
+        &two,
+        true_model_run_config("[plant]\ntype = \"CartPoleOde\"\n").replace("trials = 1", "trials = 2"),
+    )
+    .unwrap();
     let partial = tmp.path().join("runs/two-seed5");
-    ok(&ebpilco(&["run", s(&two), "--seed", "5", "--out", s(&partial), "--max-trials", "1"]));
-    let md = ok(&ebpilco(&["aggregate", s(&tmp.path().join("runs")), "--out", s(&tmp.path().join("agg"))]));
-    assert!(md.contains("Incomplete, left out: seed 5 (1 of 2 trials)"), "{md}");
+    ok(&ebpilco(&[
+        "run",
+        s(&two),
+        "--seed",
+        "5",
+        "--out",
+        s(&partial),
+        "--max-trials",
+        "1",
+    ]));
+    let md = ok(&ebpilco(&[
+        "aggregate",
+        s(&tmp.path().join("runs")),
+        "--out",
+        s(&tmp.path().join("agg")),
+    ]));
+    assert!(
+        md.contains("Incomplete, left out: seed 5 (1 of 2 trials)"),
+        "{md}"
+    );
     assert!(md.contains("## true\n") && md.contains("## rapier\n"), "{md}");
 
     for (args, expected) in [
-        (vec!["apply", s(&partial)], "the run is incomplete (1 of 2 trials)".to_string()),
-        (vec!["apply", s(tmp.path())], format!("{}: no such file", tmp.path().join("config.toml").display())),
-        (vec!["apply", s(&run), "--trial", "4"], "--trial 4: the run has trials 0 to 0".to_string()),
-        (vec!["apply", s(&run), "--episodes", "0"], "--episodes must be positive".to_string()),
+        (
+            vec!["apply", s(&partial)],
+            "the run is incomplete (1 of 2 trials)".to_string(),
+        ),
+        (
+            vec!["apply", s(tmp.path())],
+            format!("{}: no such file", tmp.path().join("config.toml").display()),
+        ),
+        (
+            vec!["apply", s(&run), "--trial", "4"],
+            "--trial 4: the run has trials 0 to 0".to_string(),
+        ),
+        (
+            vec!["apply", s(&run), "--episodes", "0"],
+            "--episodes must be positive".to_string(),
+        ),
     ] {
         let err = stderr(&ebpilco(&args));
         assert!(err.contains(&expected), "{args:?}: {err}");

@@ -11,7 +11,13 @@ use crate::stats::aggregate::Aggregate;
 
 /// Plots every method of `agg` into `path`; returns `path`.
 pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
-    let trials = agg.methods.iter().map(|m| m.per_trial.len()).max().unwrap_or(0).max(1);
+    let trials = agg
+        .methods
+        .iter()
+        .map(|m| m.per_trial.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
     let (lo, hi) = agg
         .methods
         .iter()
@@ -26,7 +32,10 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
         root.fill(&WHITE).map_err(err)?;
         let (upper, lower) = root.split_vertically(480);
         let mut chart = ChartBuilder::on(&upper)
-            .caption("Cost per trial: median and 5–95 percentile band over seeds", ("sans-serif", 22))
+            .caption(
+                "Cost per trial: median and 5–95 percentile band over seeds",
+                ("sans-serif", 22),
+            )
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(64)
@@ -42,12 +51,17 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
             .map_err(err)?;
         for (i, m) in agg.methods.iter().enumerate() {
             let c = colour(i);
-            let mut band: Vec<(f64, f64)> = m.per_trial.iter().map(|t| (t.trial as f64, t.cost.p95)).collect();
+            let mut band: Vec<(f64, f64)> =
+                m.per_trial.iter().map(|t| (t.trial as f64, t.cost.p95)).collect();
             band.extend(m.per_trial.iter().rev().map(|t| (t.trial as f64, t.cost.p5)));
             chart
                 .draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))
                 .map_err(err)?;
-            let median: Vec<(f64, f64)> = m.per_trial.iter().map(|t| (t.trial as f64, t.cost.median)).collect();
+            let median: Vec<(f64, f64)> = m
+                .per_trial
+                .iter()
+                .map(|t| (t.trial as f64, t.cost.median))
+                .collect();
             chart
                 .draw_series(LineSeries::new(median.clone(), c.stroke_width(2)))
                 .map_err(err)?
@@ -83,7 +97,11 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
             .map_err(err)?;
         for (i, m) in agg.methods.iter().enumerate() {
             let c = colour(i);
-            let points: Vec<(f64, f64)> = m.per_trial.iter().map(|t| (t.trial as f64, t.success_rate)).collect();
+            let points: Vec<(f64, f64)> = m
+                .per_trial
+                .iter()
+                .map(|t| (t.trial as f64, t.success_rate))
+                .collect();
             rate.draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))
                 .map_err(err)?;
             rate.draw_series(points.iter().map(|&p| Circle::new(p, 3, c.filled())))

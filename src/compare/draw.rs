@@ -13,7 +13,8 @@ const FONT: &[u8] = include_bytes!("DejaVuSans.ttf");
 /// a registered font would panic inside plotters, so every plot calls this first.
 pub fn register_font() -> Result<()> {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    let ok = *DONE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
+    let ok =
+        *DONE.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
     if ok {
         Ok(())
     } else {
@@ -47,8 +48,14 @@ pub fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
 /// Draws into a temporary PNG beside `path` with `draw`, then renames it over
 /// `path`, so a reader never sees a half-written image.
 pub fn write_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
     // The backend picks the format from the extension: keep `.png` last.
     let tmp = dir.join(format!(".{stem}.tmp{}.png", std::process::id()));
     draw(&tmp).with_context(|| format!("plotting {}", path.display()))?;
@@ -57,7 +64,11 @@ pub fn write_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<
 
 /// `[lo, hi]` widened by 5 % on each side (and made non-empty).
 pub fn padded(lo: f64, hi: f64) -> (f64, f64) {
-    let (lo, hi) = if lo.is_finite() && hi.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
     let pad = ((hi - lo) * 0.05).max(1e-9 * hi.abs().max(1.0)).max(1e-6);
     (lo - pad, hi + pad)
 }

@@ -22,7 +22,12 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
     let labels: Vec<String> = agg
         .methods
         .iter()
-        .map(|m| format!("{} ({}/{} solved)", m.method, m.time_to_solve.solved, m.time_to_solve.runs))
+        .map(|m| {
+            format!(
+                "{} ({}/{} solved)",
+                m.method, m.time_to_solve.solved, m.time_to_solve.runs
+            )
+        })
         .collect();
     write_png(path, |tmp| {
         let root = BitMapBackend::new(tmp, (260 + 220 * k as u32, 560)).into_drawing_area();
@@ -36,7 +41,10 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
             }
         };
         let mut chart = ChartBuilder::on(&root)
-            .caption("Time to solve (runs that never succeeded are not drawn)", ("sans-serif", 20))
+            .caption(
+                "Time to solve (runs that never succeeded are not drawn)",
+                ("sans-serif", 20),
+            )
             .margin(14)
             .x_label_area_size(40)
             .y_label_area_size(70)

@@ -28,7 +28,13 @@ fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
     for (i, line) in lines.enumerate() {
         let row = line
             .split(',')
-            .map(|c| if c.is_empty() { Ok(f64::NAN) } else { c.parse::<f64>() })
+            .map(|c| {
+                if c.is_empty() {
+                    Ok(f64::NAN)
+                } else {
+                    c.parse::<f64>()
+                }
+            })
             .collect::<Result<Vec<f64>, _>>()
             .with_context(|| format!("{}:{}: not a row of numbers", path.display(), i + 2))?;
         if row.len() != header.len() {
@@ -56,7 +62,11 @@ struct Panel {
 }
 
 fn panel(name: &str, times: &[f64], plant: Vec<f64>, particles: &Particles, i: usize, input: bool) -> Panel {
-    let steps = if input { particles.inputs.len() } else { particles.states.len() };
+    let steps = if input {
+        particles.inputs.len()
+    } else {
+        particles.states.len()
+    };
     let (mut mean, mut band) = (Vec::new(), Vec::new());
     for t in 0..steps.min(times.len()) {
         let col = particles.column(t, i, input);
@@ -84,7 +94,11 @@ fn panel(name: &str, times: &[f64], plant: Vec<f64>, particles: &Particles, i: u
 /// Plots the final trial of `run` (colour of method `m`) into `file`.
 pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path) -> Result<()> {
     if !run.is_complete() {
-        bail!("the run is incomplete ({} of {} trials)", run.trials.len(), run.expected_trials);
+        bail!(
+            "the run is incomplete ({} of {} trials)",
+            run.trials.len(),
+            run.expected_trials
+        );
     }
     let last = run.expected_trials - 1;
     let trial = run.dir.join(format!("trial_{last:03}"));
@@ -109,8 +123,16 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
     let times = col("t")?;
     let steps = rows.len().saturating_sub(1);
     let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
-    let pred = predict_particles(model.as_ref(), policy.as_ref(), &x0, cfg.rollout.x0_var, steps, particles, seed)
-        .with_context(|| format!("predicting with {}", model_file.display()))?;
+    let pred = predict_particles(
+        model.as_ref(),
+        policy.as_ref(),
+        &x0,
+        cfg.rollout.x0_var,
+        steps,
+        particles,
+        seed,
+    )
+    .with_context(|| format!("predicting with {}", model_file.display()))?;
     let (p, th) = (cfg.success.position, cfg.success.angle);
     let (p_name, th_name, u_name) = (
         spec.state_names[p].clone(),
@@ -138,7 +160,9 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
                 .iter()
                 .map(|v| v.1)
                 .chain(pn.band.iter().flat_map(|b| [b.1, b.2]));
-            let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+            let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
             let (lo, hi) = padded(lo, hi);
             let mut chart = ChartBuilder::on(area)
                 .margin(10)

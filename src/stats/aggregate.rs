@@ -15,7 +15,8 @@ use super::percentile::Distribution;
 use crate::fsutil::write_atomic;
 
 /// How the percentiles are computed, recorded in `summary.json`.
-pub const PERCENTILE_METHOD: &str = "linear interpolation between order statistics (numpy.percentile default)";
+pub const PERCENTILE_METHOD: &str =
+    "linear interpolation between order statistics (numpy.percentile default)";
 
 /// Everything `aggregate` writes to `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -176,7 +177,8 @@ fn summarize(method: &str, runs: &[RunRecord]) -> MethodSummary {
 /// Writes `summary.json` and `summary.md` into `out` (created if needed) atomically;
 /// returns the Markdown.
 pub fn write(agg: &Aggregate, out: &Path) -> Result<String> {
-    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: cannot create the folder: {e}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create the folder: {e}", out.display()))?;
     let json = serde_json::to_string_pretty(agg)?;
     write_atomic(&out.join("summary.json"), (json + "\n").as_bytes())?;
     let md = super::markdown::render(agg);

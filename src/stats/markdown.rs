@@ -24,7 +24,8 @@ pub fn render(agg: &Aggregate) -> String {
     let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     for m in &agg.methods {
         let t = &m.time_to_solve;
-        let s = |f: fn(&Distribution) -> f64| t.seconds.as_ref().map_or("–".into(), |d| format!("{:.1}", f(d)));
+        let s =
+            |f: fn(&Distribution) -> f64| t.seconds.as_ref().map_or("–".into(), |d| format!("{:.1}", f(d)));
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -47,7 +48,11 @@ pub fn render(agg: &Aggregate) -> String {
             "{} complete run(s) of {} trial(s); seeds {}.",
             m.seeds.len(),
             m.trials_per_run,
-            if seeds.is_empty() { "–".into() } else { seeds.join(", ") }
+            if seeds.is_empty() {
+                "–".into()
+            } else {
+                seeds.join(", ")
+            }
         );
         for r in &m.incomplete {
             let _ = writeln!(
