@@ -5,7 +5,8 @@
 //! from config files out of plugins.
 //!
 //! This facade crate re-exports every plugin crate, owns config composition
-//! ([`ExperimentConfig`]), CSV input and output ([`table`]), simulation and the
+//! ([`ExperimentConfig`]), CSV input and output ([`table`]), simulation, the
+//! experiment statistics ([`repeat`], [`stats`], [`compare`], [`apply`]) and the
 //! benchmarks behind the `ebpilco` binary. Because it names every plugin crate,
 //! every `typetag` registration is linked into anything that depends on it.
 #![warn(missing_docs)]

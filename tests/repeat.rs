@@ -213,6 +213,55 @@ fn bad_seeds_and_shards_are_named() {
     assert!(err.contains("no run folders"), "{err}");
 }
 
+/// A seed whose folder holds another seed's run fails (its resume is refused); it is
+/// reported with its log, the other seed still runs, and repeat exits non-zero.
+#[test]
+fn a_failing_seed_is_reported_and_the_others_finish() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = short_gp_ilqr(tmp.path());
+    let out = tmp.path().join("out");
+    let seed1 = out.join("short/seed1");
+    ok(&ebpilco(&[
+        "run",
+        s(&cfg),
+        "--seed",
+        "2",
+        "--out",
+        s(&seed1),
+        "--max-trials",
+        "1",
+    ]));
+    let res = ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1,3",
+        "--jobs",
+        "2",
+        "--out",
+        s(&out),
+    ]);
+    let (text, err) = (String::from_utf8_lossy(&res.stdout), stderr(&res));
+    let log = seed1.join("log.txt");
+    assert!(
+        err.contains(&format!(
+            "1 run(s) failed:\n  short seed 1: exited with exit status: 1; log: {}",
+            log.display()
+        )),
+        "{err}"
+    );
+    assert!(text.contains("FAILED"), "{text}");
+    let log = std::fs::read_to_string(&log).unwrap();
+    assert!(log.contains("holds a run of another config or seed"), "{log}");
+    assert!(out.join("short/seed3/trial_002/state.json").is_file());
+    // The finished seed is aggregated; the broken one is listed as incomplete.
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        md.contains("seeds 3.") && md.contains("Incomplete, left out: seed 2"),
+        "{md}"
+    );
+}
+
 /// The known-model iLQR swing-up as a one-trial run (no exploration noise).
 fn true_model_run_config(plant: &str) -> String {
     let base = std::fs::read_to_string(Path::new(ROOT).join("models/cartpole/ilqr-true-model.toml")).unwrap();

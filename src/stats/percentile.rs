@@ -5,7 +5,8 @@ use serde::Serialize;
 
 /// The `q`-th percentile (`0 ≤ q ≤ 100`) of `values`, interpolated linearly between
 /// the two nearest order statistics at rank `q/100 · (n − 1)`, like numpy's default.
-/// `None` for an empty slice or a `q` outside `[0, 100]`. NaNs sort last.
+/// `None` for an empty slice or a `q` outside `[0, 100]`. Values are ordered by
+/// [`f64::total_cmp`] (so a NaN cannot make the order undefined).
 pub fn percentile(values: &[f64], q: f64) -> Option<f64> {
     if values.is_empty() || !(0.0..=100.0).contains(&q) {
         return None;
