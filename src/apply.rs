@@ -88,7 +88,9 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
                     run.expected_trials
                 );
             }
-            run.expected_trials - 1
+            run.expected_trials
+                .checked_sub(1)
+                .with_context(|| format!("{}: the run's config has no trials", dir.display()))?
         }
     };
     let trial_dir = dir.join(format!("trial_{trial:03}"));

@@ -100,7 +100,9 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
             run.expected_trials
         );
     }
-    let last = run.expected_trials - 1;
+    let Some(last) = run.expected_trials.checked_sub(1) else {
+        bail!("the run's config has no trials");
+    };
     let trial = run.dir.join(format!("trial_{last:03}"));
     let (model_file, policy_file) = (trial.join("model.json"), trial.join("policy.json"));
     for f in [&model_file, &policy_file] {
@@ -137,7 +139,10 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
     let (p_name, th_name, u_name) = (
         spec.state_names[p].clone(),
         spec.state_names[th].clone(),
-        spec.input_names[0].clone(),
+        spec.input_names
+            .first()
+            .cloned()
+            .context("the plant has no inputs")?,
     );
     let panels = [
         panel(&p_name, &times, col(&p_name)?, &pred, p, false),
