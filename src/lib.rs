@@ -5,20 +5,27 @@
 //! from config files out of plugins.
 //!
 //! This facade crate re-exports every plugin crate, owns config composition
-//! ([`ExperimentConfig`]), CSV input and output ([`table`]), simulation and the
+//! ([`ExperimentConfig`]), CSV input and output ([`table`]), simulation, the
+//! experiment statistics ([`repeat`], [`stats`], [`compare`], [`apply`]) and the
 //! benchmarks behind the `ebpilco` binary. Because it names every plugin crate,
 //! every `typetag` registration is linked into anything that depends on it.
 #![warn(missing_docs)]
 
+pub mod apply;
 pub mod bench;
+pub mod compare;
 pub mod experiment;
 pub mod fsutil;
 pub mod model_io;
 pub mod plugins;
+pub mod prediction;
 pub mod progress;
+pub mod repeat;
 pub mod runner;
+pub mod seeds;
 pub mod simulation;
 pub mod stages;
+pub mod stats;
 pub mod success;
 pub mod synthetic;
 pub mod table;
