@@ -187,7 +187,13 @@ impl Runner {
                             let prep_name = ebpilco_api::registry::type_name_of(stages[p].as_ref());
                             observer.message(&format!("before trial {}: {prep_name}", trial + 1));
                             let mut rng = preparation_rng(self.config.seed, trial);
-                            let done = stages[p].prepare(self.context(trial, &data, &mut rng, observer, &mut shared))?;
+                            let done = stages[p].prepare(self.context(
+                                trial,
+                                &data,
+                                &mut rng,
+                                observer,
+                                &mut shared,
+                            ))?;
                             prepared.fit_seconds += done.fit_seconds;
                             prepared.optimize_seconds += done.optimize_seconds;
                             prepared.details.extend(done.details);

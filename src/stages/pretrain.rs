@@ -75,7 +75,12 @@ pub fn simulate_on_model(
     let (nx, nu, m) = (spec.state_dim(), spec.input_dim(), trajectories);
     let sources = model.noise_sources();
     let mut x: Vec<f64> = (0..m).flat_map(|_| sample_x0(x0_mean, x0_var, rng)).collect();
-    let (mut u, mut mean, mut var, mut eps) = (vec![0.0; m * nu], vec![0.0; m * nx], vec![0.0; m * nx], vec![0.0; nx]);
+    let (mut u, mut mean, mut var, mut eps) = (
+        vec![0.0; m * nu],
+        vec![0.0; m * nx],
+        vec![0.0; m * nx],
+        vec![0.0; nx],
+    );
     let mut tape = model.new_tape(m)?;
     let mut demos = Demonstrations::new(nx, nu);
     for t in 0..steps {
@@ -114,7 +119,10 @@ impl Stage for PretrainPolicy {
             ));
         }
         if self.trajectories == 0 {
-            return Err(Error::invalid("PretrainPolicy", "trajectories must be at least 1"));
+            return Err(Error::invalid(
+                "PretrainPolicy",
+                "trajectories must be at least 1",
+            ));
         }
         Ok(())
     }

@@ -201,7 +201,10 @@ pub trait Policy: std::fmt::Debug + Send + Sync {
         _method: &PretrainMethod,
         _observer: &mut dyn Observer,
     ) -> Result<PretrainReport> {
-        Err(Error::invalid("policy", "this policy does not support pretraining"))
+        Err(Error::invalid(
+            "policy",
+            "this policy does not support pretraining",
+        ))
     }
 
     /// A boxed copy.

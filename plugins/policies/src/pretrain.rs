@@ -208,7 +208,9 @@ impl BayesianObjective {
         let b_inv = chol.inverse();
         let logdet_b: f64 = 2.0 * chol.l_dirty().diagonal().iter().map(|v| v.ln()).sum::<f64>();
         // diag(B̃⁻¹ Q), without forming the product.
-        let b_inv_q: Vec<f64> = (0..m).map(|i| b_inv.row(i).dot(&q.column(i).transpose())).collect();
+        let b_inv_q: Vec<f64> = (0..m)
+            .map(|i| b_inv.row(i).dot(&q.column(i).transpose()))
+            .collect();
         // μ* = (ΦᵀΓ⁻¹Φ + εI)⁻¹ ΦᵀΓ⁻¹y with ΦᵀΓ⁻¹ = σ⁻² S^-½ B̃⁻¹ S^½ Φᵀ (no cancellation).
         let gls = |v: &DMatrix<f64>| -> DMatrix<f64> {
             let mut t = v.clone();
@@ -227,7 +229,11 @@ impl BayesianObjective {
         for i in 0..m {
             a[(i, i)] += eps;
         }
-        let rhs = gls(&DMatrix::from_column_slice(m, 1, phi.tr_mul(&DVector::from_column_slice(y)).as_slice()));
+        let rhs = gls(&DMatrix::from_column_slice(
+            m,
+            1,
+            phi.tr_mul(&DVector::from_column_slice(y)).as_slice(),
+        ));
         let mu = a.cholesky()?.solve(&rhs).column(0).into_owned();
 
         let e = DVector::from_column_slice(y) - phi * &mu;
@@ -322,7 +328,11 @@ mod tests {
             let a = phi.transpose() * chol.solve(&phi) + DMatrix::identity(m, m) * 0.01;
             let mu = a.cholesky().unwrap().solve(&(phi.transpose() * chol.solve(&y)));
             for i in 0..m {
-                assert!((mu[i] - mus[k][i]).abs() < 1e-8 * (1.0 + mu[i].abs()), "{mu} vs {:?}", mus[k]);
+                assert!(
+                    (mu[i] - mus[k][i]).abs() < 1e-8 * (1.0 + mu[i].abs()),
+                    "{mu} vs {:?}",
+                    mus[k]
+                );
             }
             let e = &y - &phi * &mu;
             let logdet = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();

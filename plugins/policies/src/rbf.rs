@@ -587,7 +587,8 @@ impl Policy for RbfPolicy {
                 (sse, 0)
             }
             PretrainMethod::Bayesian(cfg) => {
-                if !(cfg.logdet_weight > 0.0 && cfg.min_noise_fraction > 0.0 && cfg.min_noise_fraction < 1.0) {
+                if !(cfg.logdet_weight > 0.0 && cfg.min_noise_fraction > 0.0 && cfg.min_noise_fraction < 1.0)
+                {
                     return Err(Error::invalid(
                         "pretraining",
                         "bayesian needs logdet_weight > 0 and 0 < min_noise_fraction < 1",
@@ -607,7 +608,10 @@ impl Policy for RbfPolicy {
                     targets,
                     basis,
                     logdet_weight: cfg.logdet_weight,
-                    min_log_noise: spreads.iter().map(|s| (cfg.min_noise_fraction * s).ln()).collect(),
+                    min_log_noise: spreads
+                        .iter()
+                        .map(|s| (cfg.min_noise_fraction * s).ln())
+                        .collect(),
                     mean_precision: spreads.iter().map(|s| 1.0 / (10.0 * s).powi(2)).collect(),
                 };
                 if cfg.basis_from_data {
@@ -627,13 +631,16 @@ impl Policy for RbfPolicy {
                     theta0.extend(std::iter::repeat_n(sd.ln(), basis));
                     theta0.push((0.1 * sd).ln());
                 }
-                let min = cfg.optimizer.minimize(&mut obj, &theta0, "pretrain policy", observer);
-                let weights = obj.weights(&min.x).filter(|_| min.value.is_finite()).ok_or_else(|| {
-                    Error::Numerical {
+                let min = cfg
+                    .optimizer
+                    .minimize(&mut obj, &theta0, "pretrain policy", observer);
+                let weights = obj
+                    .weights(&min.x)
+                    .filter(|_| min.value.is_finite())
+                    .ok_or_else(|| Error::Numerical {
                         what: "RbfPolicy::pretrain".into(),
                         reason: "the marginal-likelihood objective could not be evaluated".into(),
-                    }
-                })?;
+                    })?;
                 let x = &min.x;
                 p.log_lengthscales.copy_from_slice(&x[..d]);
                 p.centres.copy_from_slice(&x[d..d + basis * d]);
@@ -648,7 +655,11 @@ impl Policy for RbfPolicy {
         let mut sq = 0.0;
         for r in 0..n {
             self.act(&data.states[r * data.nx..(r + 1) * data.nx], 0, &mut u)?;
-            sq += u.iter().zip(&data.inputs[r * nu..(r + 1) * nu]).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+            sq += u
+                .iter()
+                .zip(&data.inputs[r * nu..(r + 1) * nu])
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>();
         }
         Ok(PretrainReport {
             points: n,

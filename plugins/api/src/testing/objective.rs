@@ -9,7 +9,10 @@ use crate::optim::Objective;
 pub fn check_objective(objective: &mut dyn Objective, x: &[f64], tolerance: f64) -> f64 {
     let mut grad = vec![0.0; x.len()];
     let value = objective.value_and_gradient(x, &mut grad);
-    assert!(value.is_finite(), "objective not finite at the check point: {value}");
+    assert!(
+        value.is_finite(),
+        "objective not finite at the check point: {value}"
+    );
     assert!(
         grad.iter().all(|g| g.is_finite()),
         "gradient not finite at the check point"
@@ -31,7 +34,11 @@ pub fn check_objective(objective: &mut dyn Objective, x: &[f64], tolerance: f64)
         .collect();
     let error = rel_error(&grad, &numeric, 1e-8);
     let worst = (0..x.len())
-        .max_by(|&a, &b| (grad[a] - numeric[a]).abs().total_cmp(&(grad[b] - numeric[b]).abs()))
+        .max_by(|&a, &b| {
+            (grad[a] - numeric[a])
+                .abs()
+                .total_cmp(&(grad[b] - numeric[b]).abs())
+        })
         .unwrap_or(0);
     assert!(
         error < tolerance,
