@@ -218,3 +218,57 @@ fn a_short_mc_pilco_run_improves_the_policy() {
         &policy[..200]
     );
 }
+
+/// A short EB-MC-PILCO run (one iLQR trial, pretraining, one short MC-PILCO trial):
+/// the pretraining is booked on the MC-PILCO trial, and a run stopped right before
+/// that trial and resumed repeats the pretraining to the same result.
+#[test]
+fn a_short_eb_mc_pilco_run_pretrains_and_resumes_before_the_pretraining() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/eb-mc-pilco.toml"),
+    )
+    .unwrap();
+    let short = base
+        .replace("basis = 200", "basis = 30")
+        .replace("trials = 3            #", "trials = 1            #")
+        .replace(
+            "type = \"McPilcoTrials\"\ntrials = 2",
+            "type = \"McPilcoTrials\"\ntrials = 1",
+        )
+        .replace("trajectories = 10", "trajectories = 4")
+        .replace("particles = 400", "particles = 40")
+        .replace("first_steps = 2000", "first_steps = 30");
+    let cfg = dir.path().join("short.toml");
+    std::fs::write(&cfg, &short).unwrap();
+    let (full, stopped) = (dir.path().join("full"), dir.path().join("stopped"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        ok(&ebpilco(&args))
+    };
+    run(&full, &[]);
+    run(&stopped, &["--max-trials", "2"]);
+    assert!(!stopped.join("trial_002").exists());
+    run(&stopped, &["--resume"]);
+    let (a, b) = (summary(&full), summary(&stopped));
+    let trial = &a["trials"][2];
+    assert_eq!(trial["stage"], "McPilcoTrials");
+    let details: std::collections::HashMap<String, f64> = trial["details"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| (d[0].as_str().unwrap().to_string(), d[1].as_f64().unwrap()))
+        .collect();
+    assert_eq!(details["pretrain_points"], 4.0 * 60.0, "{details:?}");
+    assert!(details["pretrain_input_rmse"] < 1.0, "{details:?}");
+    assert!(trial["optimize_seconds"].as_f64().unwrap() >= details["pretrain_seconds"]);
+    for name in ["trial_002/rollout.json", "trial_002/policy.json"] {
+        assert_eq!(
+            std::fs::read_to_string(full.join(name)).unwrap(),
+            std::fs::read_to_string(stopped.join(name)).unwrap(),
+            "{name}"
+        );
+    }
+    assert_eq!(a["trials"][2]["cost"], b["trials"][2]["cost"]);
+}

@@ -93,6 +93,10 @@ pub struct BayesianPretrain {
     /// swing-up's large velocities where no basis function reaches, and the
     /// objective's gradient cannot pull centres that see no data.
     pub basis_from_data: bool,
+    /// Standard deviation of the weak zero-mean prior on `μ_w`, as a multiple of the
+    /// targets' standard deviation (it makes `μ_w` unique when basis functions see no
+    /// data, and keeps the weights from large cancelling values).
+    pub mean_prior_std: f64,
 }
 
 impl Default for BayesianPretrain {
@@ -106,6 +110,7 @@ impl Default for BayesianPretrain {
             logdet_weight: 1.0,
             min_noise_fraction: 1e-2,
             basis_from_data: true,
+            mean_prior_std: 10.0,
         }
     }
 }

@@ -591,7 +591,7 @@ impl Policy for RbfPolicy {
                 {
                     return Err(Error::invalid(
                         "pretraining",
-                        "bayesian needs logdet_weight > 0 and 0 < min_noise_fraction < 1",
+                        "bayesian needs logdet_weight > 0, 0 < min_noise_fraction < 1 and mean_prior_std > 0",
                     ));
                 }
                 let spreads: Vec<f64> = targets
@@ -612,7 +612,10 @@ impl Policy for RbfPolicy {
                         .iter()
                         .map(|s| (cfg.min_noise_fraction * s).ln())
                         .collect(),
-                    mean_precision: spreads.iter().map(|s| 1.0 / (10.0 * s).powi(2)).collect(),
+                    mean_precision: spreads
+                        .iter()
+                        .map(|s| 1.0 / (cfg.mean_prior_std * s).powi(2))
+                        .collect(),
                 };
                 if cfg.basis_from_data {
                     for i in 0..basis {
