@@ -271,4 +271,16 @@ fn a_short_eb_mc_pilco_run_pretrains_and_resumes_before_the_pretraining() {
         );
     }
     assert_eq!(a["trials"][2]["cost"], b["trials"][2]["cost"]);
+    // The statistics count the trials a preparation stage (which has none) adds.
+    let agg = dir.path().join("agg");
+    let text = ok(&ebpilco(&[
+        "aggregate",
+        full.to_str().unwrap(),
+        "--out",
+        agg.to_str().unwrap(),
+    ]));
+    assert!(
+        text.contains("1 complete run(s) of 3 trial(s)") && text.contains("McPilcoTrials"),
+        "{text}"
+    );
 }

@@ -158,16 +158,12 @@ pub fn read_run(dir: &Path) -> Result<RunRecord> {
     let text = std::fs::read_to_string(&file).with_context(|| format!("{}: cannot read", file.display()))?;
     let summary: Summary =
         serde_json::from_str(&text).with_context(|| format!("{}: not a run summary", file.display()))?;
-    let stages = summary.config["stages"]
-        .as_array()
-        .with_context(|| format!("{}: config has no stages", file.display()))?;
-    let mut expected_trials = 0;
-    for (i, s) in stages.iter().enumerate() {
-        expected_trials += s["trials"]
-            .as_u64()
-            .with_context(|| format!("{}: stage {} has no `trials` count", file.display(), i + 1))?
-            as usize;
-    }
+    // The stages themselves say how many trials they run (a preparation stage such as
+    // PretrainPolicy has none and no `trials` key).
+    let stages: Vec<Box<dyn ebpilco_api::Stage>> =
+        serde_json::from_value(summary.config["stages"].clone())
+            .with_context(|| format!("{}: the config's stages cannot be read", file.display()))?;
+    let expected_trials: usize = stages.iter().map(|s| s.trials()).sum();
     let mut config = summary.config.clone();
     if let Some(obj) = config.as_object_mut() {
         obj.remove("seed");
