@@ -8,9 +8,9 @@
 //! particles; the draws come from an explicitly seeded ChaCha stream, so the
 //! prediction is reproducible.
 
-use anyhow::{Result, bail};
-use ebpilco_api::{DynamicsModel, Policy};
-use rand::SeedableRng;
+use anyhow::Result;
+use ebpilco_api::{DynamicsModel, Error, Policy};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -49,22 +49,45 @@ pub fn predict_particles(
     particles: usize,
     seed: u64,
 ) -> Result<Particles> {
-    let Some(spec) = model.spec() else {
-        bail!("the model has not been fitted");
-    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Ok(simulate_particles(
+        model, policy, x0_mean, x0_var, steps, particles, true, &mut rng,
+    )?)
+}
+
+/// [`predict_particles`] with the draws from `rng`; with `sample` false the particles
+/// follow the model's mean from their sampled initial states (no draws after those).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_particles(
+    model: &dyn DynamicsModel,
+    policy: &dyn Policy,
+    x0_mean: &[f64],
+    x0_var: f64,
+    steps: usize,
+    particles: usize,
+    sample: bool,
+    rng: &mut impl Rng,
+) -> ebpilco_api::Result<Particles> {
+    let invalid = |reason: String| Error::invalid("particle prediction", reason);
+    let spec = model
+        .spec()
+        .ok_or_else(|| invalid("the model has not been fitted".into()))?;
     let (nx, nu, m) = (spec.state_dim(), spec.input_dim(), particles);
     if m == 0 || x0_mean.len() != nx {
-        bail!("needs at least one particle and an initial mean of {nx} entries");
+        return Err(invalid(format!(
+            "needs at least one particle and an initial mean of {nx} entries"
+        )));
     }
     let sources = model.noise_sources();
     if sources.len() != nx || sources.iter().any(|&s| s >= nx) {
-        bail!("the model's noise sources {sources:?} do not index its {nx} states");
+        return Err(invalid(format!(
+            "the model's noise sources {sources:?} do not index its {nx} states"
+        )));
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let x0_std = x0_var.max(0.0).sqrt();
     let mut x: Vec<f64> = (0..m * nx)
         .map(|k| {
-            let e: f64 = StandardNormal.sample(&mut rng);
+            let e: f64 = StandardNormal.sample(rng);
             x0_mean[k % nx] + x0_std * e
         })
         .collect();
@@ -82,8 +105,10 @@ pub fn predict_particles(
             policy.act(&x[p * nx..(p + 1) * nx], t, &mut u[p * nu..(p + 1) * nu])?;
         }
         model.predict(&x, &u, &mut tape, &mut mean, &mut var)?;
-        for e in eps.iter_mut() {
-            *e = StandardNormal.sample(&mut rng);
+        if sample {
+            for e in eps.iter_mut() {
+                *e = StandardNormal.sample(rng);
+            }
         }
         let mut next = vec![0.0; m * nx];
         for p in 0..m {

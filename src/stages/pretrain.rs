@@ -2,14 +2,14 @@
 
 use std::time::Instant;
 
-use ebpilco_api::rollout::sample_x0;
 use ebpilco_api::{
     BayesianPretrain, Demonstrations, DynamicsModel, Error, PluginInfo, Policy, Preparation, PretrainMethod,
     Result, Stage, TrialContext, TrialOutput, register_plugin,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
+
+use crate::prediction::simulate_particles;
 use serde::{Deserialize, Serialize};
 
 /// Which pretraining the stage does (the paper's comparison).
@@ -56,8 +56,8 @@ impl Default for PretrainPolicy {
 }
 
 /// `trajectories` closed-loop trajectories of `controller` on `model`, `steps`
-/// states each, batched as particles; returns every visited state with the
-/// controller's input there.
+/// states each, simulated as particles ([`simulate_particles`]); returns every
+/// visited state with the controller's input there.
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_on_model(
     model: &dyn DynamicsModel,
@@ -69,36 +69,32 @@ pub fn simulate_on_model(
     sample: bool,
     rng: &mut impl Rng,
 ) -> Result<Demonstrations> {
-    let spec = model
-        .spec()
-        .ok_or_else(|| Error::invalid("PretrainPolicy", "the model has not been fitted"))?;
-    let (nx, nu, m) = (spec.state_dim(), spec.input_dim(), trajectories);
-    let sources = model.noise_sources();
-    let mut x: Vec<f64> = (0..m).flat_map(|_| sample_x0(x0_mean, x0_var, rng)).collect();
-    let (mut u, mut mean, mut var, mut eps) = (
-        vec![0.0; m * nu],
-        vec![0.0; m * nx],
-        vec![0.0; m * nx],
-        vec![0.0; nx],
-    );
-    let mut tape = model.new_tape(m)?;
+    if steps == 0 {
+        return Err(Error::invalid("PretrainPolicy", "needs at least one step"));
+    }
+    let particles = simulate_particles(
+        model,
+        controller,
+        x0_mean,
+        x0_var,
+        steps - 1,
+        trajectories,
+        sample,
+        rng,
+    )?;
+    let (nx, nu) = (x0_mean.len(), model.spec().map_or(0, |s| s.input_dim()));
     let mut demos = Demonstrations::new(nx, nu);
+    let mut u = vec![0.0; nu];
     for t in 0..steps {
-        for p in 0..m {
-            controller.act(&x[p * nx..(p + 1) * nx], t, &mut u[p * nu..(p + 1) * nu])?;
-            demos.push(&x[p * nx..(p + 1) * nx], &u[p * nu..(p + 1) * nu]);
-        }
-        if t + 1 == steps {
-            break;
-        }
-        model.predict(&x, &u, &mut tape, &mut mean, &mut var)?;
-        for p in 0..m {
-            for e in eps.iter_mut() {
-                *e = if sample { StandardNormal.sample(rng) } else { 0.0 };
-            }
-            for i in 0..nx {
-                let k = p * nx + i;
-                x[k] = mean[k] + var[k].max(0.0).sqrt() * eps[sources[i]];
+        for p in 0..trajectories {
+            let x = &particles.states[t][p * nx..(p + 1) * nx];
+            match particles.inputs.get(t) {
+                Some(inputs) => demos.push(x, &inputs[p * nu..(p + 1) * nu]),
+                // The last state: the simulation applies no input there.
+                None => {
+                    controller.act(x, t, &mut u)?;
+                    demos.push(x, &u);
+                }
             }
         }
     }
