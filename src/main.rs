@@ -67,6 +67,10 @@ enum Command {
         /// Stop after this many trials in all (as if interrupted there).
         #[arg(long)]
         max_trials: Option<usize>,
+        /// Print a line every N iterations of each solver (GP fit, iLQR, MC-PILCO
+        /// steps) and every phase message, to stderr.
+        #[arg(long, value_name = "N")]
+        log_every: Option<usize>,
     },
     /// Run seeds of one or more configs in parallel, then aggregate them.
     ///
@@ -317,7 +321,8 @@ fn run(cli: Cli) -> Result<()> {
             out,
             resume,
             max_trials,
-        } => run_experiment(&config, seed, out, resume, max_trials),
+            log_every,
+        } => run_experiment(&config, seed, out, resume, max_trials, log_every),
         Command::Plan { config, out } => plan(&config, &out),
         Command::Repeat {
             configs,
@@ -467,6 +472,7 @@ fn run_experiment(
     out: Option<PathBuf>,
     resume: bool,
     max_trials: Option<usize>,
+    log_every: Option<usize>,
 ) -> Result<()> {
     let mut cfg = ExperimentConfig::load(config)?;
     if let Some(seed) = seed {
@@ -480,6 +486,9 @@ fn run_experiment(
     let seed = cfg.seed;
     let mut runner = Runner::new(cfg, &out).with_context(|| format!("checking {}", config.display()))?;
     let mut progress = ProgressLine::new();
+    if let Some(n) = log_every {
+        progress = progress.log_every(n);
+    }
     let result = runner.run(resume, max_trials, &mut progress);
     progress.finish();
     let summary = result.with_context(|| {

@@ -38,6 +38,26 @@ impl Particles {
 /// Variances at or below this draw no noise (as MC-PILCO's particle rollout).
 const VAR_FLOOR: f64 = 1e-16;
 
+/// The randomness a particle simulation draws after the initial states.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Perturbations {
+    /// Sample the model's posterior at each step (false: follow its mean).
+    pub sample_model: bool,
+    /// Standard deviation of Gaussian noise added to each applied input (clipped to
+    /// the input bounds); the recorded inputs stay the policy's own. Pretraining uses
+    /// it to show the imitated controller's feedback away from its nominal path
+    /// (noise injection as in DART, Laskey et al. 2017). 0: none.
+    pub input_noise_std: f64,
+}
+
+impl Perturbations {
+    /// MC-PILCO's particles: the posterior sampled, inputs as the policy gives them.
+    pub const PARTICLES: Perturbations = Perturbations {
+        sample_model: true,
+        input_noise_std: 0.0,
+    };
+}
+
 /// Simulates `particles` particles for `steps` steps from `x0 ~ N(x0_mean, x0_var·I)`
 /// under `policy` on `model`, with draws from `seed`.
 pub fn predict_particles(
@@ -51,12 +71,20 @@ pub fn predict_particles(
 ) -> Result<Particles> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     Ok(simulate_particles(
-        model, policy, x0_mean, x0_var, steps, particles, true, &mut rng,
+        model,
+        policy,
+        x0_mean,
+        x0_var,
+        steps,
+        particles,
+        Perturbations::PARTICLES,
+        &mut rng,
     )?)
 }
 
-/// [`predict_particles`] with the draws from `rng`; with `sample` false the particles
-/// follow the model's mean from their sampled initial states (no draws after those).
+/// [`predict_particles`] with the draws from `rng` and the given perturbations
+/// (without model sampling the particles follow the model's mean from their sampled
+/// initial states). Draws per step: the input noise (if any), then the model's.
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_particles(
     model: &dyn DynamicsModel,
@@ -65,7 +93,7 @@ pub fn simulate_particles(
     x0_var: f64,
     steps: usize,
     particles: usize,
-    sample: bool,
+    perturb: Perturbations,
     rng: &mut impl Rng,
 ) -> ebpilco_api::Result<Particles> {
     let invalid = |reason: String| Error::invalid("particle prediction", reason);
@@ -82,6 +110,12 @@ pub fn simulate_particles(
     if sources.len() != nx || sources.iter().any(|&s| s >= nx) {
         return Err(invalid(format!(
             "the model's noise sources {sources:?} do not index its {nx} states"
+        )));
+    }
+    if !(perturb.input_noise_std >= 0.0 && perturb.input_noise_std.is_finite()) {
+        return Err(invalid(format!(
+            "input noise std must be finite and non-negative, not {}",
+            perturb.input_noise_std
         )));
     }
     let x0_std = x0_var.max(0.0).sqrt();
@@ -104,8 +138,19 @@ pub fn simulate_particles(
         for p in 0..m {
             policy.act(&x[p * nx..(p + 1) * nx], t, &mut u[p * nu..(p + 1) * nu])?;
         }
-        model.predict(&x, &u, &mut tape, &mut mean, &mut var)?;
-        if sample {
+        let applied = if perturb.input_noise_std > 0.0 {
+            let mut noisy = u.clone();
+            for (k, v) in noisy.iter_mut().enumerate() {
+                let e: f64 = StandardNormal.sample(rng);
+                let b = &spec.input_bounds[k % nu];
+                *v = (*v + perturb.input_noise_std * e).clamp(b.lower, b.upper);
+            }
+            noisy
+        } else {
+            u.clone()
+        };
+        model.predict(&x, &applied, &mut tape, &mut mean, &mut var)?;
+        if perturb.sample_model {
             for e in eps.iter_mut() {
                 *e = StandardNormal.sample(rng);
             }

@@ -9,6 +9,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 pub struct ProgressLine {
     bar: ProgressBar,
     phase: String,
+    /// Print a kept line every this many iterations of a solver (None: never).
+    every: Option<usize>,
 }
 
 impl Default for ProgressLine {
@@ -28,6 +30,25 @@ impl ProgressLine {
         ProgressLine {
             bar,
             phase: String::new(),
+            every: None,
+        }
+    }
+
+    /// Also keeps a line every `every` iterations of each solver (the MC-PILCO
+    /// reference prints every 100 optimisation steps), so a long run leaves a trace in
+    /// a log file as well as on a terminal.
+    pub fn log_every(mut self, every: usize) -> Self {
+        self.every = Some(every.max(1));
+        self
+    }
+
+    fn keep(&self, line: &str) {
+        // A hidden bar (stderr not a terminal, e.g. a `repeat` child's log.txt)
+        // prints nothing, so write the line directly there.
+        if self.bar.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            self.bar.println(line);
         }
     }
 
@@ -39,16 +60,23 @@ impl ProgressLine {
 
 impl Observer for ProgressLine {
     fn progress(&mut self, p: &Progress<'_>) {
-        self.bar.set_message(format!(
+        let line = format!(
             "{} | {} {}: iteration {} value {:.5}",
             self.phase, p.solver, p.task, p.iteration, p.value
-        ));
+        );
+        if self.every.is_some_and(|n| p.iteration % n == 0) {
+            self.keep(&line);
+        }
+        self.bar.set_message(line);
     }
 
     fn message(&mut self, text: &str) {
         if text.starts_with("trial ") || text.starts_with("resuming") {
             self.phase = text.to_string();
             self.bar.set_message(self.phase.clone());
+        }
+        if self.every.is_some() {
+            self.keep(text);
         }
     }
 }

@@ -261,3 +261,26 @@ fn fixed_hyperparameters_come_from_the_config() {
         "{err}"
     );
 }
+
+/// `run --log-every N` keeps a line per N solver iterations and every phase message
+/// on stderr (here GP fitting and iLQR of a two-trial GP-iLQR run).
+#[test]
+fn run_log_every_prints_solver_progress_to_stderr() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let result = ebpilco(&[
+        "run",
+        "models/cartpole/gp-ilqr.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--max-trials",
+        "2",
+        "--log-every",
+        "50",
+    ]);
+    let text = String::from_utf8_lossy(&result.stderr).to_string();
+    assert!(result.status.success(), "{text}");
+    assert!(text.contains("trial 2 of 6: IlqrExploration"), "{text}");
+    assert!(text.contains("ilqr") && text.contains("iteration 50 "), "{text}");
+    assert!(text.contains("lbfgs GP"), "{text}");
+}

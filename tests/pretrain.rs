@@ -9,6 +9,7 @@ use ebpilco::ExperimentConfig;
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{BayesianPretrain, Plan, Policy, PretrainMethod, Transitions};
 use ebpilco::policies::{RbfPolicy, TimeVaryingLinear};
+use ebpilco::prediction::Perturbations;
 use ebpilco::stages::simulate_on_model;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -61,7 +62,17 @@ fn a_pretrained_policy_reproduces_the_ilqr_inputs_on_its_trajectory() {
     let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let model = cfg.model.as_deref().unwrap();
-    let demos = simulate_on_model(model, &controller, &x0, 1e-4, 10, STEPS, true, &mut rng).unwrap();
+    let demos = simulate_on_model(
+        model,
+        &controller,
+        &x0,
+        1e-4,
+        10,
+        STEPS,
+        Perturbations::PARTICLES,
+        &mut rng,
+    )
+    .unwrap();
     assert_eq!(demos.len(), 10 * STEPS);
     let (rms_controller, _) = nominal_error(&controller, &plan);
     assert!(rms_controller < 1e-12, "the controller itself: {rms_controller}");
@@ -119,4 +130,52 @@ fn pretraining_rejects_mismatched_demonstrations() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("non-finite"), "{err}");
+}
+
+/// With input noise the simulation applies perturbed inputs (the states leave the
+/// noise-free path) but records the controller's own input at every visited state,
+/// so the dataset shows its feedback; a negative noise std is an error.
+#[test]
+fn input_noise_perturbs_the_states_but_not_the_recorded_controller_inputs() {
+    let (cfg, plan) = true_model_plan();
+    let spec = cfg.plant.spec();
+    let controller = TimeVaryingLinear::from_plan(&plan, &spec.input_bounds, true).unwrap();
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let model = cfg.model.as_deref().unwrap();
+    let simulate = |noise: f64| {
+        let perturb = Perturbations {
+            sample_model: false,
+            input_noise_std: noise,
+        };
+        simulate_on_model(
+            model,
+            &controller,
+            &x0,
+            0.0,
+            2,
+            STEPS,
+            perturb,
+            &mut ChaCha8Rng::seed_from_u64(3),
+        )
+    };
+    let (clean, noisy) = (simulate(0.0).unwrap(), simulate(1.0).unwrap());
+    let nx = spec.state_dim();
+    let mut u = [0.0];
+    let mut max_state_gap = 0.0f64;
+    for r in 0..noisy.len() {
+        let x = &noisy.states[r * nx..(r + 1) * nx];
+        controller.act(x, r / 2, &mut u).unwrap();
+        assert!(
+            (u[0] - noisy.inputs[r]).abs() < 1e-12,
+            "row {r}: recorded {} vs the controller's {}",
+            noisy.inputs[r],
+            u[0]
+        );
+        for i in 0..nx {
+            max_state_gap = max_state_gap.max((x[i] - clean.states[r * nx + i]).abs());
+        }
+    }
+    // 1 N of noise for 3 s moves the states well away from the nominal path.
+    assert!(max_state_gap > 0.05, "states moved at most {max_state_gap}");
+    assert!(simulate(-1.0).is_err());
 }

@@ -9,7 +9,7 @@ use ebpilco_api::{
 use ebpilco_policies::TimeVaryingLinear;
 use rand::Rng;
 
-use crate::prediction::simulate_particles;
+use crate::prediction::{Perturbations, simulate_particles};
 use serde::{Deserialize, Serialize};
 
 /// Which pretraining the stage does (the paper's comparison).
@@ -40,6 +40,11 @@ pub struct PretrainPolicy {
     /// Sample the model's posterior along the trajectories (false: follow its mean
     /// from the sampled initial states).
     pub sample: bool,
+    /// Std (input units, N for the cart-pole) of noise added to the inputs applied in
+    /// the simulation; the targets stay the controller's own inputs, so the dataset
+    /// shows how the controller's feedback corrects deviations from its nominal path
+    /// (DART-style noise injection). 0 (default, the paper): no noise.
+    pub input_noise_std: f64,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
 }
@@ -50,6 +55,7 @@ impl Default for PretrainPolicy {
             method: PretrainChoice::Bayesian,
             trajectories: 10,
             sample: true,
+            input_noise_std: 0.0,
             bayesian: BayesianPretrain::default(),
         }
     }
@@ -66,7 +72,7 @@ pub fn simulate_on_model(
     x0_var: f64,
     trajectories: usize,
     steps: usize,
-    sample: bool,
+    perturb: Perturbations,
     rng: &mut impl Rng,
 ) -> Result<Demonstrations> {
     if steps == 0 {
@@ -79,7 +85,7 @@ pub fn simulate_on_model(
         x0_var,
         steps - 1,
         trajectories,
-        sample,
+        perturb,
         rng,
     )?;
     let (nx, nu) = (x0_mean.len(), model.spec().map_or(0, |s| s.input_dim()));
@@ -159,7 +165,10 @@ impl Stage for PretrainPolicy {
             ctx.rollout.x0_var,
             self.trajectories,
             ctx.steps,
-            self.sample,
+            Perturbations {
+                sample_model: self.sample,
+                input_noise_std: self.input_noise_std,
+            },
             ctx.rng,
         )?;
         let method = match self.method {

@@ -587,7 +587,10 @@ impl Policy for RbfPolicy {
                 (sse, 0)
             }
             PretrainMethod::Bayesian(cfg) => {
-                if !(cfg.logdet_weight > 0.0 && cfg.min_noise_fraction > 0.0 && cfg.min_noise_fraction < 1.0)
+                if !(cfg.logdet_weight > 0.0
+                    && cfg.min_noise_fraction > 0.0
+                    && cfg.min_noise_fraction < 1.0
+                    && cfg.mean_prior_std > 0.0)
                 {
                     return Err(Error::invalid(
                         "pretraining",
