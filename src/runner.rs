@@ -158,8 +158,12 @@ impl Runner {
         let mut next = 0;
         if resume {
             next = self.restore(&mut summary, &mut data, &mut shared, &mut stages)?;
+        }
+        if next > 0 {
             observer.message(&format!("resuming after {next} complete trial(s)"));
         } else {
+            // A fresh run, or a resume with no complete trial to continue from (a run
+            // killed during its first trial): start as new.
             write_atomic(&self.out.join("config.toml"), config_toml.as_bytes())?;
             if let Some(policy) = &self.config.policy {
                 // The policy's own random stream: after every trial's.

@@ -284,3 +284,32 @@ fn a_short_eb_mc_pilco_run_pretrains_and_resumes_before_the_pretraining() {
         "{text}"
     );
 }
+
+/// `--resume` on a folder without a complete trial (a run killed in its first trial,
+/// or a new folder) starts the run as new: config.toml written, policy initialised,
+/// the same trials as a fresh run.
+#[test]
+fn resume_without_a_complete_trial_starts_fresh() {
+    let dir = tempfile::tempdir().unwrap();
+    let (fresh, resumed) = (dir.path().join("fresh"), dir.path().join("resumed"));
+    std::fs::create_dir_all(&resumed).unwrap();
+    for (out, extra) in [(&fresh, None), (&resumed, Some("--resume"))] {
+        let mut args = vec![
+            "run",
+            "models/cartpole/gp-ilqr.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--max-trials",
+            "2",
+        ];
+        args.extend(extra);
+        ok(&ebpilco(&args));
+    }
+    for name in ["config.toml", "trial_001/rollout.json"] {
+        assert_eq!(
+            std::fs::read_to_string(fresh.join(name)).unwrap(),
+            std::fs::read_to_string(resumed.join(name)).unwrap(),
+            "{name}"
+        );
+    }
+}
