@@ -1,24 +1,33 @@
 //! `time_to_solve.png`: per method a strip of the solved runs' times to solve, with
 //! the median (bar) and the 5–95 percentile range (whisker); the label counts the
-//! solved runs, so unsolved ones are visible as the difference.
+//! solved runs, so unsolved ones are visible as the difference. The time axis is
+//! logarithmic: a GP-iLQR solve takes seconds, an MC-PILCO one many minutes.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::draw::{colour, err, padded, write_png};
+use super::draw::{colour, err, write_png};
 use crate::stats::aggregate::Aggregate;
 
 /// Plots every method of `agg` into `path`; returns `path`.
 pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
     let k = agg.methods.len().max(1);
-    let hi = agg
-        .methods
-        .iter()
-        .flat_map(|m| m.runs.iter().filter_map(|r| r.seconds_to_solve))
-        .fold(0.0_f64, f64::max);
-    let (_, hi) = padded(0.0, if hi > 0.0 { hi } else { 1.0 });
+    let times = || {
+        agg.methods
+            .iter()
+            .flat_map(|m| m.runs.iter().filter_map(|r| r.seconds_to_solve))
+            .filter(|s| *s > 0.0)
+    };
+    let hi = times().fold(0.0_f64, f64::max);
+    let lo = times().fold(f64::INFINITY, f64::min);
+    // Half a decade of margin on both sides; 1–10 s when nothing was solved.
+    let (lo, hi) = if hi > 0.0 {
+        ((lo / 3.0).max(1e-3), hi * 3.0)
+    } else {
+        (1.0, 10.0)
+    };
     let labels: Vec<String> = agg
         .methods
         .iter()
@@ -48,7 +57,7 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
             .margin(14)
             .x_label_area_size(40)
             .y_label_area_size(70)
-            .build_cartesian_2d(-0.5..(k as f64 - 0.5), 0.0..hi)
+            .build_cartesian_2d(-0.5..(k as f64 - 0.5), (lo..hi).log_scale())
             .map_err(err)?;
         chart
             .configure_mesh()
@@ -57,7 +66,7 @@ pub fn plot(agg: &Aggregate, path: &Path) -> Result<PathBuf> {
             .x_labels(k)
             .x_label_formatter(&label)
             .x_label_style(("sans-serif", 15))
-            .y_desc("wall-clock seconds up to the first successful trial")
+            .y_desc("wall-clock seconds up to the first successful trial (log scale)")
             .draw()
             .map_err(err)?;
         for (i, m) in agg.methods.iter().enumerate() {
