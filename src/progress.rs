@@ -64,7 +64,7 @@ impl Observer for ProgressLine {
             "{} | {} {}: iteration {} value {:.5}",
             self.phase, p.solver, p.task, p.iteration, p.value
         );
-        if self.every.is_some_and(|n| p.iteration % n == 0) {
+        if self.every.is_some_and(|n| p.iteration.is_multiple_of(n)) {
             self.keep(&line);
         }
         self.bar.set_message(line);
