@@ -97,6 +97,14 @@ pub struct BayesianPretrain {
     /// targets' standard deviation (it makes `μ_w` unique when basis functions see no
     /// data, and keeps the weights from large cancelling values).
     pub mean_prior_std: f64,
+    /// Dropout probability `p` the pretrained policy will be optimised with. With
+    /// `p > 0` the fit adds the expected extra squared error of dropout masks on the
+    /// basis activations, `p/(1−p) Σ_i μ_i² ‖φ_i‖²` (scaled as the data term, by
+    /// `σ_π⁻²`), so the weights cannot rely on cancelling values that dropout breaks.
+    /// 0 (default): the paper's objective alone. Measured on the cart-pole: even
+    /// `p = 0.01` drives `μ_w` towards 0 (input RMSE 3.7 N), because `Σ_w` then explains
+    /// the demonstrations at no cost to the ridge — so the EB configs keep 0.
+    pub dropout: f64,
 }
 
 impl Default for BayesianPretrain {
@@ -111,6 +119,7 @@ impl Default for BayesianPretrain {
             min_noise_fraction: 1e-2,
             basis_from_data: true,
             mean_prior_std: 10.0,
+            dropout: 0.0,
         }
     }
 }

@@ -90,6 +90,11 @@ pub fn least_squares_weights(phi: &DMatrix<f64>, y: &[f64]) -> Vec<f64> {
 /// `μ_w` carries a weak prior `N(0, (10 σ_y)² I)` (`½ ε ‖μ_w‖²`, `ε = 1/(10 σ_y)²`)
 /// so that `μ*` is unique when basis functions see no data.
 ///
+/// With a dropout ridge `ρ = p/(1−p)` the objective adds `½ ρ σ⁻² Σ_i μ_i² ‖φ_i‖²`:
+/// the expected increase of `½σ⁻²‖y − Φ D w‖²` over independent dropout masks `D`
+/// (one per point and basis function, survivors scaled by `1/(1−p)`). It stays
+/// quadratic in `μ_w`, so `μ*` remains exact.
+///
 /// Implements [`ebpilco_api::optim::Objective`]; a failed factorisation gives `+∞`
 /// (the line search backs off).
 #[derive(Debug, Clone)]
@@ -106,6 +111,8 @@ pub struct BayesianObjective {
     pub min_log_noise: Vec<f64>,
     /// Precision `ε` of the weak prior on `μ_w`, per input.
     pub mean_precision: Vec<f64>,
+    /// Dropout ridge `ρ = p/(1−p)` (0: none).
+    pub dropout_ridge: f64,
 }
 
 /// One input's share of an evaluation.
@@ -226,8 +233,12 @@ impl BayesianObjective {
         let mut a = gls(gram);
         a = (&a + a.transpose()) * 0.5;
         let eps = self.mean_precision[k];
+        // Dropout ridge: ρσ⁻²‖φ_i‖² on the diagonal.
+        let ridge: Vec<f64> = (0..m)
+            .map(|i| self.dropout_ridge * inv_s2 * gram[(i, i)])
+            .collect();
         for i in 0..m {
-            a[(i, i)] += eps;
+            a[(i, i)] += eps + ridge[i];
         }
         let rhs = gls(&DMatrix::from_column_slice(
             m,
@@ -248,7 +259,8 @@ impl BayesianObjective {
         let phi_t_alpha = (&r - gram * &s_v) * inv_s2;
         let quad = inv_s2 * residual.norm_squared() + v_star.norm_squared();
         let logdet = logdet_b + n as f64 * 2.0 * log_sigma;
-        let value = 0.5 * quad + c * logdet + 0.5 * eps * mu.norm_squared();
+        let ridge_value = 0.5 * (0..m).map(|i| ridge[i] * mu[i] * mu[i]).sum::<f64>();
+        let value = 0.5 * quad + c * logdet + 0.5 * eps * mu.norm_squared() + ridge_value;
 
         let (g_log_s, g_log_sigma) = g.split_at_mut(m);
         for i in 0..m {
@@ -258,12 +270,27 @@ impl BayesianObjective {
         // ∂L/∂σ² = c tr Γ⁻¹ − ½ αᵀα, tr Γ⁻¹ = σ⁻² (N − tr(B̃⁻¹Q)).
         let tr = b_inv_q.iter().sum::<f64>();
         let d_sigma2 = c * inv_s2 * (n as f64 - tr) - 0.5 * alpha.dot(&alpha);
-        g_log_sigma[0] = if floored { 0.0 } else { 2.0 * sigma2 * d_sigma2 };
+        // The ridge term scales as σ⁻²: its ∂/∂log σ is −2 times its value.
+        g_log_sigma[0] = if floored {
+            0.0
+        } else {
+            2.0 * sigma2 * d_sigma2 - 2.0 * ridge_value
+        };
         // ∂L/∂Φ = 2c σ⁻² Φ S^½ B̃⁻¹ S^½ − α (Σ_w Φᵀα + μ)ᵀ.
         let v = DVector::from_fn(m, |i, _| sd[i] * sd[i] * phi_t_alpha[i] + mu[i]);
         let scaled = DMatrix::from_fn(m, m, |i, j| sd[i] * b_inv[(i, j)] * sd[j]);
         *d_phi += (phi * scaled) * (2.0 * c * inv_s2);
         *d_phi -= &alpha * v.transpose();
+        // ∂/∂φ_ni of ½ρσ⁻² Σ_i μ_i² Σ_n φ_ni² = ρσ⁻² μ_i² φ_ni.
+        if self.dropout_ridge > 0.0 {
+            for i in 0..m {
+                let f = self.dropout_ridge * inv_s2 * mu[i] * mu[i];
+                let (col, src) = (d_phi.column_mut(i), phi.column(i));
+                for (dst, v) in col.into_iter().zip(src.iter()) {
+                    *dst += f * v;
+                }
+            }
+        }
         Some(InputTerms { value, mu })
     }
 }
@@ -298,6 +325,7 @@ mod tests {
             logdet_weight: 1.0,
             min_log_noise: vec![-10.0; inputs],
             mean_precision: vec![0.01; inputs],
+            dropout_ridge: 0.0,
         };
         let mut theta: Vec<f64> = (0..d).map(|_| rng.random_range(-0.3..0.3)).collect();
         theta.extend((0..m * d).map(|_| rng.random_range(-1.0..1.0)));
@@ -308,44 +336,55 @@ mod tests {
         (obj, theta)
     }
 
-    /// The value and `μ*` against a dense `N × N` evaluation of the same formulas.
+    /// The value and `μ*` against a dense `N × N` evaluation of the same formulas,
+    /// without and with the dropout ridge.
     #[test]
     fn woodbury_value_and_mean_equal_the_dense_formulas() {
-        let (obj, theta) = problem(30, 8, 3, 2);
-        let mut grad = vec![0.0; obj.len()];
-        let value = obj.evaluate(&theta, &mut grad);
-        let mus = obj.weights(&theta).unwrap();
-        let (d, m, n) = (3, 8, 30);
-        let phi = design_matrix(&obj.z, &theta[d..d + m * d], &theta[..d]);
-        let mut dense = 0.0;
-        for k in 0..2 {
-            let block = &theta[d + m * d + k * (m + 1)..];
-            let s = DMatrix::from_diagonal(&DVector::from_fn(m, |i, _| (2.0 * block[i]).exp()));
-            let sigma2 = (2.0 * block[m]).exp();
-            let gamma = &phi * s * phi.transpose() + DMatrix::identity(n, n) * sigma2;
-            let chol = gamma.clone().cholesky().unwrap();
-            let y = DVector::from_column_slice(&obj.targets[k]);
-            let a = phi.transpose() * chol.solve(&phi) + DMatrix::identity(m, m) * 0.01;
-            let mu = a.cholesky().unwrap().solve(&(phi.transpose() * chol.solve(&y)));
-            for i in 0..m {
-                assert!(
-                    (mu[i] - mus[k][i]).abs() < 1e-8 * (1.0 + mu[i].abs()),
-                    "{mu} vs {:?}",
-                    mus[k]
-                );
+        for ridge in [0.0, 1.0 / 3.0] {
+            let (mut obj, theta) = problem(30, 8, 3, 2);
+            obj.dropout_ridge = ridge;
+            let mut grad = vec![0.0; obj.len()];
+            let value = obj.evaluate(&theta, &mut grad);
+            let mus = obj.weights(&theta).unwrap();
+            let (d, m, n) = (3, 8, 30);
+            let phi = design_matrix(&obj.z, &theta[d..d + m * d], &theta[..d]);
+            let mut dense = 0.0;
+            for k in 0..2 {
+                let block = &theta[d + m * d + k * (m + 1)..];
+                let s = DMatrix::from_diagonal(&DVector::from_fn(m, |i, _| (2.0 * block[i]).exp()));
+                let sigma2 = (2.0 * block[m]).exp();
+                let gamma = &phi * s * phi.transpose() + DMatrix::identity(n, n) * sigma2;
+                let chol = gamma.clone().cholesky().unwrap();
+                let y = DVector::from_column_slice(&obj.targets[k]);
+                // Prior and ridge precisions: ε + ρσ⁻²‖φ_i‖².
+                let prec = DVector::from_fn(m, |i, _| 0.01 + ridge / sigma2 * phi.column(i).norm_squared());
+                let a = phi.transpose() * chol.solve(&phi) + DMatrix::from_diagonal(&prec);
+                let mu = a.cholesky().unwrap().solve(&(phi.transpose() * chol.solve(&y)));
+                for i in 0..m {
+                    assert!(
+                        (mu[i] - mus[k][i]).abs() < 1e-8 * (1.0 + mu[i].abs()),
+                        "{mu} vs {:?}",
+                        mus[k]
+                    );
+                }
+                let e = &y - &phi * &mu;
+                let logdet = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
+                let penalty: f64 = (0..m).map(|i| prec[i] * mu[i] * mu[i]).sum();
+                dense += 0.5 * e.dot(&chol.solve(&e)) + logdet + 0.5 * penalty;
             }
-            let e = &y - &phi * &mu;
-            let logdet = 2.0 * chol.l().diagonal().iter().map(|v| v.ln()).sum::<f64>();
-            dense += 0.5 * e.dot(&chol.solve(&e)) + logdet + 0.5 * 0.01 * mu.norm_squared();
+            assert!(
+                (value - dense).abs() < 1e-9 * dense.abs(),
+                "ridge {ridge}: {value} vs {dense}"
+            );
         }
-        assert!((value - dense).abs() < 1e-9 * dense.abs(), "{value} vs {dense}");
     }
 
     #[test]
     fn gradient_matches_finite_differences() {
-        for (logdet_weight, inputs) in [(1.0, 1), (0.5, 2)] {
+        for (logdet_weight, inputs, ridge) in [(1.0, 1, 0.0), (0.5, 2, 0.0), (1.0, 2, 1.0 / 3.0)] {
             let (mut obj, theta) = problem(40, 10, 3, inputs);
             obj.logdet_weight = logdet_weight;
+            obj.dropout_ridge = ridge;
             let err = check_objective(&mut obj, &theta, 1e-6);
             assert!(err < 1e-6);
         }

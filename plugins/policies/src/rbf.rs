@@ -590,11 +590,12 @@ impl Policy for RbfPolicy {
                 if !(cfg.logdet_weight > 0.0
                     && cfg.min_noise_fraction > 0.0
                     && cfg.min_noise_fraction < 1.0
-                    && cfg.mean_prior_std > 0.0)
+                    && cfg.mean_prior_std > 0.0
+                    && (0.0..1.0).contains(&cfg.dropout))
                 {
                     return Err(Error::invalid(
                         "pretraining",
-                        "bayesian needs logdet_weight > 0, 0 < min_noise_fraction < 1 and mean_prior_std > 0",
+                        "bayesian needs logdet_weight > 0, 0 < min_noise_fraction < 1, mean_prior_std > 0 and 0 ≤ dropout < 1",
                     ));
                 }
                 let spreads: Vec<f64> = targets
@@ -619,6 +620,7 @@ impl Policy for RbfPolicy {
                         .iter()
                         .map(|s| 1.0 / (cfg.mean_prior_std * s).powi(2))
                         .collect(),
+                    dropout_ridge: cfg.dropout / (1.0 - cfg.dropout),
                 };
                 if cfg.basis_from_data {
                     for i in 0..basis {
