@@ -4,13 +4,17 @@ use ebpilco_api::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::fit::FitMethod;
-use crate::kernel::SeArd;
+use crate::kernel::{Polynomial, Quadratic, SeArd};
 use crate::sod::Sod;
 
 /// Settings of a GP dynamics model, validated once with [`GpConfig::check`].
 ///
-/// With `train = false` the given `lengthscales`, `signal_std` and `noise_std` are used
-/// as they are (to compare against another GP library, say).
+/// With `train = false` the given `lengthscales`, `signal_std` and `noise_std` (and,
+/// with a polynomial part, `polynomial_linear`, `polynomial_offset`, `polynomial_a`,
+/// `polynomial_b`) are used as they are (to compare against another GP library, say).
+///
+/// Every field added after the first experiment runs is skipped when serialising at
+/// its default, so configs written before serialise byte for byte as they did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GpConfig {
@@ -42,6 +46,37 @@ pub struct GpConfig {
     /// Subset of data after fitting; absent = use every point.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sod: Option<Sod>,
+    /// Degree of the polynomial kernel part added to the SE kernel (see
+    /// [`crate::kernel`]): 0 = none (the default), 1 = `k1`, 2 = `k1 + k2` (the
+    /// reference's "SE + P(2)" of its main cart-pole test). Its scales are fitted
+    /// jointly with the SE hyperparameters.
+    ///
+    /// On 60 cart-pole points the default L-BFGS, started from the reference's
+    /// initial polynomial scales, often stops in poorer optima of the likelihood than
+    /// the reference's own schedule (`optimizer = { method = "adam" }`, 1501 epochs,
+    /// with `noise_std = 1.0`, the reference's initial noise), which is what
+    /// `tests/gp_cartpole.rs` uses.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub polynomial_degree: usize,
+    /// Initial (or fixed) degree-1 scales `c_d`, one per GP feature. Default: 1 each,
+    /// as the reference.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polynomial_linear: Option<Vec<f64>>,
+    /// Initial (or fixed) degree-1 offset `c_0`. Default: 1, as the reference.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polynomial_offset: Option<f64>,
+    /// Initial (or fixed) scales `a_d` of the first degree-2 factor, one per GP
+    /// feature. Default: 2 each, the reference's initial kernel (see
+    /// [`Polynomial`] for its factor-2 quirk).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polynomial_a: Option<Vec<f64>>,
+    /// Initial (or fixed) scales `b_d` of the second degree-2 factor. Default: 1 each.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polynomial_b: Option<Vec<f64>>,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for GpConfig {
@@ -56,6 +91,11 @@ impl Default for GpConfig {
             warm_start: false,
             optimizer: FitMethod::default(),
             sod: None,
+            polynomial_degree: 0,
+            polynomial_linear: None,
+            polynomial_offset: None,
+            polynomial_a: None,
+            polynomial_b: None,
         }
     }
 }
@@ -115,23 +155,69 @@ impl GpConfig {
         if let Some(sod) = &self.sod {
             positive("sod.threshold", sod.threshold)?;
         }
+        self.check_polynomial()
+    }
+
+    fn check_polynomial(&self) -> Result<()> {
+        let degree = self.polynomial_degree;
+        if degree > 2 {
+            return Err(Error::invalid(
+                "polynomial_degree",
+                format!("must be 0 (SE kernel only), 1 or 2, got {degree}"),
+            ));
+        }
+        for (key, given, min_degree) in [
+            ("polynomial_linear", self.polynomial_linear.is_some(), 1),
+            ("polynomial_offset", self.polynomial_offset.is_some(), 1),
+            ("polynomial_a", self.polynomial_a.is_some(), 2),
+            ("polynomial_b", self.polynomial_b.is_some(), 2),
+        ] {
+            if given && degree < min_degree {
+                return Err(Error::invalid(
+                    key,
+                    format!(
+                        "is only used with polynomial_degree >= {min_degree}, but polynomial_degree = {degree}"
+                    ),
+                ));
+            }
+            if !given && degree >= min_degree && !self.train {
+                return Err(Error::invalid(
+                    "train",
+                    format!("train = false with polynomial_degree = {degree} needs {key}"),
+                ));
+            }
+        }
+        for (key, values) in [
+            ("polynomial_linear", &self.polynomial_linear),
+            ("polynomial_a", &self.polynomial_a),
+            ("polynomial_b", &self.polynomial_b),
+        ] {
+            for (i, &v) in values.iter().flatten().enumerate() {
+                positive(&format!("{key}[{i}]"), v)?;
+            }
+        }
+        if let Some(c) = self.polynomial_offset {
+            positive("polynomial_offset", c)?;
+        }
         Ok(())
     }
 
     /// The starting hyperparameters for `dim` features and targets `y`.
     pub fn initial(&self, dim: usize, y: &[f64]) -> Result<SeArd> {
-        let lengthscales = match &self.lengthscales {
-            Some(l) if l.len() != dim => {
-                return Err(Error::invalid(
-                    "lengthscales",
-                    format!(
-                        "the model has {dim} GP features, {} lengthscales were given",
-                        l.len()
-                    ),
-                ));
-            }
-            Some(l) => l.clone(),
-            None => vec![1.0; dim],
+        let lengthscales = per_feature("lengthscales", &self.lengthscales, dim, 1.0)?;
+        let polynomial = match Polynomial::reference_initial(dim, self.polynomial_degree) {
+            None => None,
+            Some(init) => Some(Polynomial {
+                linear: per_feature("polynomial_linear", &self.polynomial_linear, dim, 1.0)?,
+                offset: self.polynomial_offset.unwrap_or(init.offset),
+                quadratic: match init.quadratic {
+                    None => None,
+                    Some(_) => Some(Quadratic {
+                        a: per_feature("polynomial_a", &self.polynomial_a, dim, 2.0)?,
+                        b: per_feature("polynomial_b", &self.polynomial_b, dim, 1.0)?,
+                    }),
+                },
+            }),
         };
         let n = y.len().max(1) as f64;
         let mean = y.iter().sum::<f64>() / n;
@@ -143,6 +229,36 @@ impl GpConfig {
             noise_std: self
                 .noise_std
                 .unwrap_or((0.1 * scale).max(self.min_noise_std * 1.01)),
+            polynomial,
         })
+    }
+
+    /// Whether `h` (a previous fit, for a warm start) has the kernel structure this
+    /// config asks for on `dim` features.
+    pub fn matches(&self, h: &SeArd, dim: usize) -> bool {
+        h.lengthscales.len() == dim
+            && h.polynomial_degree() == self.polynomial_degree
+            && h.polynomial.as_ref().is_none_or(|p| p.has_dim(dim))
+    }
+}
+
+/// The values of the per-feature setting `key`, or `default` for each of `dim`
+/// features; an error naming `key` if the count is wrong.
+fn per_feature(key: &str, given: &Option<Vec<f64>>, dim: usize, default: f64) -> Result<Vec<f64>> {
+    match given {
+        Some(v) if v.len() != dim => Err(Error::invalid(
+            key,
+            format!(
+                "the model has {dim} GP features, {} {} given",
+                v.len(),
+                if key == "lengthscales" {
+                    "lengthscales were"
+                } else {
+                    "values were"
+                }
+            ),
+        )),
+        Some(v) => Ok(v.clone()),
+        None => Ok(vec![default; dim]),
     }
 }

@@ -104,7 +104,7 @@ impl Ensemble {
                 .and_then(|p| p.outputs.get(g))
                 .map(|o| o.posterior.hyper.clone());
             let init = match warm {
-                Some(h) if h.lengthscales.len() == dim => h,
+                Some(h) if config.matches(&h, dim) => h,
                 _ => config.initial(dim, &target.values)?,
             };
             let task = format!("GP {}", target.name);
@@ -257,7 +257,8 @@ fn log_marginal_likelihood(z: &[f64], y: &[f64], h: &SeArd) -> f64 {
     use ebpilco_api::optim::Objective;
     let dim = h.lengthscales.len();
     let min_noise = (h.noise_std * 0.5).max(1e-300);
-    let mut nll = crate::fit::NegLogLikelihood::new(z, y, dim, min_noise, true, h.signal_std);
+    let mut nll = crate::fit::NegLogLikelihood::new(z, y, dim, min_noise, true, h.signal_std)
+        .with_polynomial(z, h.polynomial_degree());
     let theta = nll.to_theta(h);
     let mut g = vec![0.0; theta.len()];
     -nll.value_and_gradient(&theta, &mut g)
@@ -314,6 +315,16 @@ impl Ensemble {
                     format!(
                         "needs {dim} lengthscales and {dim} features per training input, one target each"
                     ),
+                ));
+            }
+            if o.hyperparameters
+                .polynomial
+                .as_ref()
+                .is_some_and(|p| !p.has_dim(dim))
+            {
+                return Err(Error::invalid(
+                    format!("fitted GP {}", o.name),
+                    format!("its polynomial kernel part needs {dim} scales per factor"),
                 ));
             }
             let z = o.inputs.concat();

@@ -3,7 +3,17 @@
 //!
 //! The unconstrained parameters are `θ = [log ℓ_1..log ℓ_D, log λ, ρ]` with
 //! `σ_n² = σ_min² + e^{2ρ}`, which keeps the noise above its lower bound without a
-//! constrained optimiser. The loss is the negative log marginal likelihood
+//! constrained optimiser (`log λ` only with `train_signal`). A polynomial kernel part
+//! inserts its log-scales before `ρ`: `log c_1..log c_D, log c_0` (degree 1), then
+//! `log a_1..log a_D, log b_1..log b_D` (degree 2), with
+//!
+//! ```text
+//! ∂K_ij/∂log c_d = 2 c_d² z_id z_jd,          ∂K_ij/∂log c_0 = 2 c_0²
+//! ∂K_ij/∂log a_d = 2 a_d² z_id z_jd · B_ij,   B_ij = Σ_d b_d² z_id z_jd
+//! ∂K_ij/∂log b_d = 2 b_d² z_id z_jd · A_ij,   A_ij = Σ_d a_d² z_id z_jd
+//! ```
+//!
+//! The loss is the negative log marginal likelihood
 //!
 //! ```text
 //! L(θ) = ½ yᵀΓ⁻¹y + ½ log|Γ| + ½ N log 2π,   Γ = K + σ_n² I
@@ -15,7 +25,7 @@ use ebpilco_api::optim::{Adam, Lbfgs, Objective};
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use crate::kernel::SeArd;
+use crate::kernel::{Polynomial, Quadratic, SeArd};
 use crate::linalg;
 
 /// How the hyperparameters are optimised.
@@ -72,6 +82,11 @@ pub struct NegLogLikelihood<'a> {
     min_noise_var: f64,
     train_signal: bool,
     fixed_log_signal: f64,
+    /// Degree of the polynomial part (0 = none).
+    degree: usize,
+    /// Products per feature `z_id z_jd`, `D` matrices of `N × N` (lower triangle
+    /// used); empty without a polynomial part.
+    prod: Vec<Mat<f64>>,
 }
 
 impl<'a> NegLogLikelihood<'a> {
@@ -94,7 +109,29 @@ impl<'a> NegLogLikelihood<'a> {
             min_noise_var: min_noise_std * min_noise_std,
             train_signal,
             fixed_log_signal: signal_std.ln(),
+            degree: 0,
+            prod: Vec::new(),
         }
+    }
+
+    /// The same loss with a polynomial kernel part of `degree` (0 = none, 1, 2) on the
+    /// features `z` given to [`Self::new`].
+    pub fn with_polynomial(mut self, z: &[f64], degree: usize) -> Self {
+        let (n, dim) = (self.y.len(), self.diff2.len());
+        self.degree = degree.min(2);
+        self.prod = if degree == 0 {
+            Vec::new()
+        } else {
+            (0..dim)
+                .map(|d| Mat::from_fn(n, n, |i, j| z[i * dim + d] * z[j * dim + d]))
+                .collect()
+        };
+        self
+    }
+
+    /// Index of the first polynomial log-scale in `θ`.
+    fn poly_start(&self) -> usize {
+        self.diff2.len() + usize::from(self.train_signal)
     }
 
     /// Unconstrained parameters of `h`.
@@ -102,6 +139,21 @@ impl<'a> NegLogLikelihood<'a> {
         let mut t: Vec<f64> = h.lengthscales.iter().map(|l| l.ln()).collect();
         if self.train_signal {
             t.push(h.signal_std.ln());
+        }
+        let dim = self.diff2.len();
+        if self.degree > 0 {
+            let init = Polynomial::reference_initial(dim, self.degree).expect("degree > 0");
+            let p = h.polynomial.as_ref().unwrap_or(&init);
+            t.extend(p.linear.iter().map(|c| c.ln()));
+            t.push(p.offset.ln());
+            if self.degree > 1 {
+                let q = p
+                    .quadratic
+                    .as_ref()
+                    .or(init.quadratic.as_ref())
+                    .expect("degree 2");
+                t.extend(q.a.iter().chain(&q.b).map(|s| s.ln()));
+            }
         }
         let excess =
             (h.noise_std * h.noise_std - self.min_noise_var).max(1e-30 * self.min_noise_var.max(1e-300));
@@ -117,12 +169,81 @@ impl<'a> NegLogLikelihood<'a> {
         } else {
             self.fixed_log_signal
         };
+        let exp = |v: &[f64]| v.iter().map(|x| x.exp()).collect::<Vec<f64>>();
+        let s = self.poly_start();
         SeArd {
-            lengthscales: t[..dim].iter().map(|v| v.exp()).collect(),
+            lengthscales: exp(&t[..dim]),
             signal_std: log_signal.exp(),
             noise_std: (self.min_noise_var + (2.0 * t[t.len() - 1]).exp()).sqrt(),
+            polynomial: (self.degree > 0).then(|| Polynomial {
+                linear: exp(&t[s..s + dim]),
+                offset: t[s + dim].exp(),
+                quadratic: (self.degree > 1).then(|| Quadratic {
+                    a: exp(&t[s + dim + 1..s + 2 * dim + 1]),
+                    b: exp(&t[s + 2 * dim + 1..s + 3 * dim + 1]),
+                }),
+            }),
         }
     }
+
+    /// Adds the polynomial part of `h` to the lower triangle of `gamma`.
+    fn add_polynomial(&self, p: &Polynomial, gamma: &mut Mat<f64>) {
+        let (n, dim) = (self.y.len(), self.diff2.len());
+        let offset2 = p.offset * p.offset;
+        let sq = |v: &[f64]| v.iter().map(|s| s * s).collect::<Vec<f64>>();
+        let c2 = sq(&p.linear);
+        let ab2 = p.quadratic.as_ref().map(|q| (sq(&q.a), sq(&q.b)));
+        for j in 0..n {
+            for i in j..n {
+                let mut k = offset2;
+                for d in 0..dim {
+                    k += c2[d] * self.prod[d][(i, j)];
+                }
+                if let Some((a2, b2)) = &ab2 {
+                    let (fa, fb) = factors(&self.prod, a2, b2, i, j);
+                    k += fa * fb;
+                }
+                gamma[(i, j)] += k;
+            }
+        }
+    }
+
+    /// Adds `∂L/∂(polynomial log-scales)` into `grad[s..]` given the lower triangle
+    /// of `W = Γ⁻¹ − ααᵀ`.
+    fn polynomial_gradient(&self, p: &Polynomial, w: &Mat<f64>, grad: &mut [f64]) {
+        let (n, dim, s) = (self.y.len(), self.diff2.len(), self.poly_start());
+        let sq = |v: &[f64]| v.iter().map(|s| s * s).collect::<Vec<f64>>();
+        let c2 = sq(&p.linear);
+        let ab2 = p.quadratic.as_ref().map(|q| (sq(&q.a), sq(&q.b)));
+        let mut sum_w = 0.0;
+        for j in 0..n {
+            for i in j..n {
+                // ½ Σ_ij W_ij ∂Γ_ij/∂log s = Σ_{i≥j} weight · W_ij · s² (∂-free factor).
+                let ww = if i == j { w[(i, j)] } else { 2.0 * w[(i, j)] };
+                sum_w += ww;
+                let ab = ab2.as_ref().map(|(a2, b2)| factors(&self.prod, a2, b2, i, j));
+                for d in 0..dim {
+                    let pr = ww * self.prod[d][(i, j)];
+                    grad[s + d] += pr * c2[d];
+                    if let (Some((a2, b2)), Some((fa, fb))) = (&ab2, ab) {
+                        grad[s + dim + 1 + d] += pr * a2[d] * fb;
+                        grad[s + 2 * dim + 1 + d] += pr * b2[d] * fa;
+                    }
+                }
+            }
+        }
+        grad[s + dim] += sum_w * p.offset * p.offset;
+    }
+}
+
+/// `(A_ij, B_ij) = (Σ_d a_d² z_id z_jd, Σ_d b_d² z_id z_jd)` from the products.
+fn factors(prod: &[Mat<f64>], a2: &[f64], b2: &[f64], i: usize, j: usize) -> (f64, f64) {
+    let (mut fa, mut fb) = (0.0, 0.0);
+    for d in 0..prod.len() {
+        fa += a2[d] * prod[d][(i, j)];
+        fb += b2[d] * prod[d][(i, j)];
+    }
+    (fa, fb)
 }
 
 impl Objective for NegLogLikelihood<'_> {
@@ -139,7 +260,11 @@ impl Objective for NegLogLikelihood<'_> {
                 k[(i, j)] = signal_var * (-e).exp();
             }
         }
+        // `k` keeps the SE part (its gradients need it); Γ adds the polynomial part.
         let mut gamma = k.clone();
+        if let Some(p) = &h.polynomial {
+            self.add_polynomial(p, &mut gamma);
+        }
         for i in 0..n {
             gamma[(i, i)] += noise_var;
         }
@@ -177,6 +302,16 @@ impl Objective for NegLogLikelihood<'_> {
         }
         let excess = noise_var - self.min_noise_var;
         grad[t.len() - 1] = trace_w * excess; // ½ tr(W) · 2 e^{2ρ}
+        if let Some(p) = &h.polynomial {
+            let w = Mat::from_fn(n, n, |i, j| {
+                if i >= j {
+                    inv[(i, j)] - alpha[i] * alpha[j]
+                } else {
+                    0.0
+                }
+            });
+            self.polynomial_gradient(p, &w, grad);
+        }
         if value.is_finite() { value } else { f64::INFINITY }
     }
 }
@@ -192,7 +327,8 @@ pub struct HyperFit {
     pub iterations: usize,
 }
 
-/// Optimises `init` on features `z` (`N × D`) and targets `y`.
+/// Optimises `init` on features `z` (`N × D`) and targets `y`, including the scales of
+/// its polynomial part if it has one.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_hyperparameters(
     z: &[f64],
@@ -211,7 +347,8 @@ pub fn fit_hyperparameters(
         min_noise_std,
         train_signal,
         init.signal_std,
-    );
+    )
+    .with_polynomial(z, init.polynomial_degree());
     let theta0 = nll.to_theta(init);
     let (theta, value, iterations) = match *method {
         FitMethod::Lbfgs {
@@ -270,30 +407,52 @@ mod tests {
         let y: Vec<f64> = (0..8)
             .map(|i| (z[2 * i] * 2.0).sin() + 0.3 * z[2 * i + 1])
             .collect();
-        for train_signal in [true, false] {
-            let mut f = NegLogLikelihood::new(&z, &y, dim, 1e-3, train_signal, 0.8);
-            let h = SeArd {
-                lengthscales: vec![0.7, 1.3],
-                signal_std: 0.8,
-                noise_std: 0.2,
-            };
-            let t = f.to_theta(&h);
-            let back = f.from_theta(&t);
-            assert!((back.noise_std - 0.2).abs() < 1e-12 && (back.lengthscales[1] - 1.3).abs() < 1e-12);
-            let mut g = vec![0.0; t.len()];
-            f.value_and_gradient(&t, &mut g);
-            for k in 0..t.len() {
-                let (mut tp, mut tm) = (t.clone(), t.clone());
-                tp[k] += 1e-6;
-                tm[k] -= 1e-6;
-                let mut scratch = vec![0.0; t.len()];
-                let fd = (f.value_and_gradient(&tp, &mut scratch) - f.value_and_gradient(&tm, &mut scratch))
-                    / 2e-6;
-                assert!(
-                    (fd - g[k]).abs() < 1e-6 * fd.abs().max(1.0),
-                    "θ[{k}]: analytic {} fd {fd}",
-                    g[k]
-                );
+        for degree in [0, 1, 2] {
+            for train_signal in [true, false] {
+                let mut f =
+                    NegLogLikelihood::new(&z, &y, dim, 1e-3, train_signal, 0.8).with_polynomial(&z, degree);
+                // Polynomial scales away from 1 so that every term of the gradient matters.
+                let polynomial = (degree > 0).then(|| Polynomial {
+                    linear: vec![0.6, 1.4],
+                    offset: 0.5,
+                    quadratic: (degree > 1).then(|| Quadratic {
+                        a: vec![0.9, 0.4],
+                        b: vec![1.3, 0.7],
+                    }),
+                });
+                let h = SeArd {
+                    lengthscales: vec![0.7, 1.3],
+                    signal_std: 0.8,
+                    noise_std: 0.2,
+                    polynomial: polynomial.clone(),
+                };
+                let t = f.to_theta(&h);
+                assert_eq!(t.len(), 3 + usize::from(train_signal) + [0, 3, 7][degree]);
+                let back = f.from_theta(&t);
+                assert!((back.noise_std - 0.2).abs() < 1e-12 && (back.lengthscales[1] - 1.3).abs() < 1e-12);
+                if let (Some(p), Some(b)) = (&polynomial, &back.polynomial) {
+                    assert!((b.offset - p.offset).abs() < 1e-12 && (b.linear[1] - p.linear[1]).abs() < 1e-12);
+                    if let (Some(q), Some(bq)) = (&p.quadratic, &b.quadratic) {
+                        assert!((bq.a[0] - q.a[0]).abs() < 1e-12 && (bq.b[1] - q.b[1]).abs() < 1e-12);
+                    }
+                }
+                assert_eq!(back.polynomial_degree(), degree);
+                let mut g = vec![0.0; t.len()];
+                f.value_and_gradient(&t, &mut g);
+                for k in 0..t.len() {
+                    let (mut tp, mut tm) = (t.clone(), t.clone());
+                    tp[k] += 1e-6;
+                    tm[k] -= 1e-6;
+                    let mut scratch = vec![0.0; t.len()];
+                    let fd = (f.value_and_gradient(&tp, &mut scratch)
+                        - f.value_and_gradient(&tm, &mut scratch))
+                        / 2e-6;
+                    assert!(
+                        (fd - g[k]).abs() < 1e-6 * fd.abs().max(1.0),
+                        "degree {degree}, train_signal {train_signal}, θ[{k}]: analytic {} fd {fd}",
+                        g[k]
+                    );
+                }
             }
         }
     }

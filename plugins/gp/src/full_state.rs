@@ -120,6 +120,6 @@ impl DynamicsModel for FullStateGp {
 register_plugin!(PluginInfo {
     kind: "model",
     name: NAME,
-    summary: "one SE-ARD GP per state entry predicting its change (any plant)",
+    summary: "one SE-ARD (+ optional polynomial part) GP per state entry predicting its change (any plant)",
     example: "type = \"FullStateGp\"\nlengthscales = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
 });

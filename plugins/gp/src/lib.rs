@@ -1,6 +1,7 @@
 //! # ebpilco-gp
 //!
-//! Gaussian-process dynamics models: the squared-exponential ARD kernel of the paper
+//! Gaussian-process dynamics models: the squared-exponential ARD kernel of the paper,
+//! optionally plus the MC-PILCO reference's polynomial part "P(1)"/"P(2)"
 //! ([`kernel`]), the speed-integration model of MC-PILCO ([`SpeedIntegrationGp`]) and
 //! the full-state model ([`FullStateGp`]), with
 //! - GP inputs taken from the plant's [`ebpilco_api::SystemSpec`] (angles as sin/cos);

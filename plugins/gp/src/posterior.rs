@@ -1,6 +1,13 @@
 //! The posterior of one scalar GP on a fixed training set, with everything that does
 //! not change between predictions cached: `α = Γ⁻¹y`, `Γ⁻¹`, and the training
-//! inputs divided by the lengthscales.
+//! inputs divided by the lengthscales (and, with a polynomial kernel part, the
+//! training inputs times each squared polynomial scale).
+//!
+//! With a polynomial part `k_P` (see [`crate::kernel`]) the cross-covariances are
+//! `K* = K*_SE + K*_P`, where `K*_P` costs three `m × D` by `D × N` products (loops
+//! here: `D` is a handful), and the prior variance `k(z, z)` depends on the query `z`,
+//! so the backward pass differentiates it too. The SE part is computed exactly as
+//! without the polynomial part.
 
 use ebpilco_api::Result;
 use faer::{Mat, MatMut, MatRef};
@@ -60,6 +67,48 @@ pub struct Posterior {
     alpha: Vec<f64>,
     gamma_inv: Mat<f64>,
     signal_var: f64,
+    poly: Option<PolyCache>,
+}
+
+/// What predictions need of a polynomial kernel part: the training features times
+/// each squared scale (`N × D` row-major) and the squared scales.
+#[derive(Debug, Clone)]
+struct PolyCache {
+    /// `c_d² z_jd`.
+    zc: Vec<f64>,
+    /// `a_d² z_jd` (empty for degree 1).
+    za: Vec<f64>,
+    /// `b_d² z_jd` (empty for degree 1).
+    zb: Vec<f64>,
+    /// `c_d²`.
+    c2: Vec<f64>,
+    /// `a_d²` (empty for degree 1).
+    a2: Vec<f64>,
+    /// `b_d²` (empty for degree 1).
+    b2: Vec<f64>,
+    /// `c_0²`.
+    offset2: f64,
+}
+
+/// Per-particle buffers of the polynomial part, sized for `cap` particles.
+#[derive(Debug, Clone)]
+struct PolyScratch {
+    /// The raw query features, `D × cap`.
+    q: Vec<f64>,
+    /// The full `K* = K*_SE + K*_P`, `cap × N` column-major.
+    kt: Vec<f64>,
+    /// `k_P(q, q)` per particle.
+    prior: Vec<f64>,
+    /// `Σ_d a_d² q_d²` per particle.
+    sa: Vec<f64>,
+    /// `Σ_d b_d² q_d²` per particle.
+    sb: Vec<f64>,
+    /// One column's `k1` (forward) or `∂L/∂K*` (backward).
+    lin: Vec<f64>,
+    /// One column's first degree-2 factor (forward) or its weight (backward).
+    fa: Vec<f64>,
+    /// One column's second degree-2 factor (forward) or its weight (backward).
+    fb: Vec<f64>,
 }
 
 /// Per-output buffers of one batched prediction, sized for `cap` particles.
@@ -79,6 +128,7 @@ pub struct Scratch {
     w: Vec<f64>,
     rs: Vec<f64>,
     acc: Vec<f64>,
+    poly: Option<PolyScratch>,
 }
 
 impl Posterior {
@@ -97,6 +147,10 @@ impl Posterior {
         let gram = Mat::from_fn(n, n, |i, j| {
             let k = signal_var
                 * (-sq_dist(&scaled[i * dim..(i + 1) * dim], &scaled[j * dim..(j + 1) * dim])).exp();
+            let k = match &hyper.polynomial {
+                None => k,
+                Some(p) => k + p.eval(&z[i * dim..(i + 1) * dim], &z[j * dim..(j + 1) * dim]),
+            };
             if i == j { k + noise_var } else { k }
         });
         let (l, jitter) =
@@ -104,6 +158,32 @@ impl Posterior {
         let mut alpha = y.clone();
         linalg::solve_cholesky(&l, &mut alpha);
         let gamma_inv = linalg::inverse_from_cholesky(&l);
+        let poly = hyper.polynomial.as_ref().map(|p| {
+            let sq = |v: &[f64]| v.iter().map(|s| s * s).collect::<Vec<f64>>();
+            let (c2, (a2, b2)) = (
+                sq(&p.linear),
+                p.quadratic
+                    .as_ref()
+                    .map_or((Vec::new(), Vec::new()), |q| (sq(&q.a), sq(&q.b))),
+            );
+            let times = |s2: &[f64]| -> Vec<f64> {
+                if s2.is_empty() {
+                    return Vec::new();
+                }
+                z.chunks(dim.max(1))
+                    .flat_map(|r| r.iter().zip(s2).map(|(v, s)| v * s))
+                    .collect()
+            };
+            PolyCache {
+                zc: times(&c2),
+                za: times(&a2),
+                zb: times(&b2),
+                offset2: p.offset * p.offset,
+                c2,
+                a2,
+                b2,
+            }
+        });
         Ok(Posterior {
             hyper,
             z,
@@ -115,6 +195,7 @@ impl Posterior {
             alpha,
             gamma_inv,
             signal_var,
+            poly,
         })
     }
 
@@ -141,6 +222,16 @@ impl Posterior {
             w: vec![0.0; cap],
             rs: vec![0.0; cap],
             acc: vec![0.0; d * cap],
+            poly: self.poly.as_ref().map(|_| PolyScratch {
+                q: vec![0.0; d * cap],
+                kt: vec![0.0; cap * n],
+                prior: vec![0.0; cap],
+                sa: vec![0.0; cap],
+                sb: vec![0.0; cap],
+                lin: vec![0.0; cap],
+                fa: vec![0.0; cap],
+                fb: vec![0.0; cap],
+            }),
         }
     }
 
@@ -180,15 +271,28 @@ impl Posterior {
                 *kv = self.signal_var * exp_nonpositive(-dv);
             }
         }
-        let k_view = MatRef::from_column_major_slice_with_stride(&s.k, m, n, cap);
+        // With a polynomial part, K* is the sum in `kt` and `s.k` keeps the SE part.
+        if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
+            pc.forward(feat, m, cap, n, d, &s.k, ps);
+        }
+        let k_total: &[f64] = match (&self.poly, &s.poly) {
+            (Some(_), Some(ps)) => &ps.kt,
+            _ => &s.k,
+        };
+        let k_view = MatRef::from_column_major_slice_with_stride(k_total, m, n, cap);
         let a_view = MatMut::from_column_major_slice_with_stride_mut(&mut s.a, m, n, cap);
         linalg::matmul(a_view, k_view, self.gamma_inv.as_ref());
         let (mean, var) = (&mut s.mean[..m], &mut s.raw_var[..m]);
         mean.fill(0.0);
         var.fill(self.signal_var);
+        if let (Some(_), Some(ps)) = (&self.poly, &s.poly) {
+            for (v, &pv) in var.iter_mut().zip(&ps.prior[..m]) {
+                *v += pv;
+            }
+        }
         for j in 0..n {
             let (kc, ac, alpha) = (
-                &s.k[j * cap..j * cap + m],
+                &k_total[j * cap..j * cap + m],
                 &s.a[j * cap..j * cap + m],
                 self.alpha[j],
             );
@@ -256,6 +360,172 @@ impl Posterior {
             let scale = -2.0 * self.inv_ls[k];
             for p in 0..m {
                 d_feat[k * cap + p] += scale * (s.zq[k * cap + p] * rs[p] - acc[k * cap + p]);
+            }
+        }
+        if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
+            pc.backward(
+                g_mean,
+                &s.w[..m],
+                &self.alpha,
+                &s.a,
+                m,
+                cap,
+                d,
+                ps,
+                &mut s.acc,
+                d_feat,
+            );
+        }
+    }
+}
+
+impl PolyCache {
+    /// `Σ_d s_d q_dp z_jd` for every particle `p` into `out` (`zs` = training rows
+    /// times squared scales), starting from `init`.
+    #[inline(always)]
+    fn column(q: &[f64], zs_row: &[f64], m: usize, cap: usize, init: f64, out: &mut [f64]) {
+        let out = &mut out[..m];
+        out.fill(init);
+        for (k, &c) in zs_row.iter().enumerate() {
+            for (o, &qv) in out.iter_mut().zip(&q[k * cap..k * cap + m]) {
+                *o += qv * c;
+            }
+        }
+    }
+
+    /// `ps.kt = kse + K*_P` and the polynomial prior variances for the `m` query
+    /// features `feat` (`D × cap`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn forward(
+        &self,
+        feat: &[f64],
+        m: usize,
+        cap: usize,
+        n: usize,
+        d: usize,
+        kse: &[f64],
+        ps: &mut PolyScratch,
+    ) {
+        for k in 0..d {
+            ps.q[k * cap..k * cap + m].copy_from_slice(&feat[k * cap..k * cap + m]);
+        }
+        let quad = !self.a2.is_empty();
+        let (prior, sa, sb) = (&mut ps.prior[..m], &mut ps.sa[..m], &mut ps.sb[..m]);
+        prior.fill(self.offset2);
+        sa.fill(0.0);
+        sb.fill(0.0);
+        for k in 0..d {
+            let q = &ps.q[k * cap..k * cap + m];
+            let c2 = self.c2[k];
+            for (pr, &qv) in prior.iter_mut().zip(q) {
+                *pr += c2 * qv * qv;
+            }
+            if quad {
+                let (a2, b2) = (self.a2[k], self.b2[k]);
+                for p in 0..m {
+                    let q2 = q[p] * q[p];
+                    sa[p] += a2 * q2;
+                    sb[p] += b2 * q2;
+                }
+            }
+        }
+        if quad {
+            for p in 0..m {
+                prior[p] += sa[p] * sb[p];
+            }
+        }
+        for j in 0..n {
+            let row = j * d..(j + 1) * d;
+            Self::column(&ps.q, &self.zc[row.clone()], m, cap, self.offset2, &mut ps.lin);
+            let col = &mut ps.kt[j * cap..j * cap + m];
+            let (ks, lin) = (&kse[j * cap..j * cap + m], &ps.lin[..m]);
+            if quad {
+                Self::column(&ps.q, &self.za[row.clone()], m, cap, 0.0, &mut ps.fa);
+                Self::column(&ps.q, &self.zb[row], m, cap, 0.0, &mut ps.fb);
+                let (fa, fb) = (&ps.fa[..m], &ps.fb[..m]);
+                for p in 0..m {
+                    col[p] = ks[p] + lin[p] + fa[p] * fb[p];
+                }
+            } else {
+                for p in 0..m {
+                    col[p] = ks[p] + lin[p];
+                }
+            }
+        }
+    }
+
+    /// Adds the polynomial part's `∂L/∂features` into `d_feat`: through `K*_P` with
+    /// `∂L/∂K*_pj = g_mean_p α_j − 2 g_var_p (K*Γ⁻¹)_pj`, and through the prior
+    /// variance. `acc` is `D × cap` scratch.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn backward(
+        &self,
+        g_mean: &[f64],
+        g_var: &[f64],
+        alpha: &[f64],
+        kg: &[f64],
+        m: usize,
+        cap: usize,
+        d: usize,
+        ps: &mut PolyScratch,
+        acc: &mut [f64],
+        d_feat: &mut [f64],
+    ) {
+        let quad = !self.a2.is_empty();
+        acc[..d * cap].fill(0.0);
+        for (j, &alpha_j) in alpha.iter().enumerate() {
+            let row = j * d..(j + 1) * d;
+            if quad {
+                Self::column(&ps.q, &self.za[row.clone()], m, cap, 0.0, &mut ps.fa);
+                Self::column(&ps.q, &self.zb[row.clone()], m, cap, 0.0, &mut ps.fb);
+            }
+            let ac = &kg[j * cap..j * cap + m];
+            let (w, fa, fb) = (&mut ps.lin[..m], &mut ps.fa[..m], &mut ps.fb[..m]);
+            for p in 0..m {
+                w[p] = g_mean[p] * alpha_j - 2.0 * g_var[p] * ac[p];
+            }
+            if quad {
+                // ∂k2/∂q = a² z · (b-factor) + b² z · (a-factor): the weights swap.
+                for p in 0..m {
+                    let (x, y) = (fa[p], fb[p]);
+                    fa[p] = w[p] * y;
+                    fb[p] = w[p] * x;
+                }
+            }
+            for k in 0..d {
+                let out = &mut acc[k * cap..k * cap + m];
+                let c = self.zc[j * d + k];
+                if quad {
+                    let (za, zb) = (self.za[j * d + k], self.zb[j * d + k]);
+                    for p in 0..m {
+                        out[p] += w[p] * c + fa[p] * za + fb[p] * zb;
+                    }
+                } else {
+                    for p in 0..m {
+                        out[p] += w[p] * c;
+                    }
+                }
+            }
+        }
+        // The prior variance: ∂/∂q_k = 2 q_k (c_k² + a_k² Σb²q² + b_k² Σa²q²).
+        for k in 0..d {
+            let (q, out, a) = (
+                &ps.q[k * cap..k * cap + m],
+                &mut d_feat[k * cap..k * cap + m],
+                &acc[k * cap..k * cap + m],
+            );
+            let c2 = self.c2[k];
+            if quad {
+                let (a2, b2) = (self.a2[k], self.b2[k]);
+                for p in 0..m {
+                    out[p] += a[p] + 2.0 * g_var[p] * q[p] * (c2 + a2 * ps.sb[p] + b2 * ps.sa[p]);
+                }
+            } else {
+                for p in 0..m {
+                    out[p] += a[p] + 2.0 * g_var[p] * q[p] * c2;
+                }
             }
         }
     }

@@ -4,7 +4,8 @@
 //! given the points kept so far, exceeds a threshold. The reference refactorises the
 //! kept set for every candidate (O(N·M³)); here the Cholesky factor of
 //! `K_SS + σ_n² I` grows by one row per kept point, so a candidate costs one
-//! triangular solve (O(M²)) and the whole selection O(N·M²).
+//! triangular solve (O(M²)) and the whole selection O(N·M²). Kernel values and prior
+//! variances are those of the full kernel (SE plus any polynomial part).
 
 use serde::{Deserialize, Serialize};
 
@@ -56,13 +57,14 @@ pub fn select(z: &[f64], dim: usize, h: &SeArd, std_threshold: f64) -> Vec<usize
         return Vec::new();
     }
     let row = |i: usize| &z[i * dim..(i + 1) * dim];
-    let prior = h.signal_std * h.signal_std;
     let noise = h.noise_std * h.noise_std;
     let mut kept = vec![0usize];
     // Lower factor of K_SS + σ² I, row r stored in chol[r] (length r + 1).
-    let mut chol: Vec<Vec<f64>> = vec![vec![(prior + noise).sqrt()]];
+    let mut chol: Vec<Vec<f64>> = vec![vec![(h.prior_variance(row(0)) + noise).sqrt()]];
     let mut v = Vec::with_capacity(n);
     for i in 1..n {
+        // k(z_i, z_i): λ² for the SE kernel, z-dependent with a polynomial part.
+        let prior = h.prior_variance(row(i));
         v.clear();
         for (r, &s) in kept.iter().enumerate() {
             // Forward substitution: v_r = (k_r − Σ_{c<r} L_rc v_c) / L_rr.
@@ -131,7 +133,20 @@ mod tests {
             lengthscales: vec![0.6, 0.9],
             signal_std: 1.0,
             noise_std: 0.05,
+            polynomial: None,
         };
+        let with_poly = SeArd {
+            polynomial: crate::kernel::Polynomial::reference_initial(dim, 2),
+            ..h.clone()
+        };
+        for thr in [0.01, 0.05, 0.2, 0.5] {
+            let fast = select(&z, dim, &with_poly, thr);
+            assert_eq!(
+                fast,
+                select_dense(&z, dim, &with_poly, thr),
+                "SE + P(2), threshold {thr}"
+            );
+        }
         for thr in [0.01, 0.05, 0.2] {
             let fast = select(&z, dim, &h, thr);
             assert_eq!(fast, select_dense(&z, dim, &h, thr), "threshold {thr}");

@@ -171,6 +171,6 @@ impl DynamicsModel for SpeedIntegrationGp {
 register_plugin!(PluginInfo {
     kind: "model",
     name: NAME,
-    summary: "MC-PILCO's speed-integration model: one SE-ARD GP per velocity change, positions integrated",
+    summary: "MC-PILCO's speed-integration model: one SE-ARD (+ optional polynomial part) GP per velocity change, positions integrated",
     example: "type = \"SpeedIntegrationGp\"\ntrain = true\nmin_noise_std = 1e-4\n\n[model.optimizer]\nmethod = \"lbfgs\"\nmax_iterations = 200\n\n[model.sod]\nthreshold = 0.5\nmode = \"relative\"\n",
 });

@@ -1,10 +1,12 @@
 //! Both GP models against independent truth: the conformance kit (finite
-//! differences), a dense closed-form posterior, and ill-posed data.
+//! differences), a dense closed-form posterior, and ill-posed data — with the SE
+//! kernel alone and with the polynomial part "SE + P(1)" / "SE + P(2)".
 
 use ebpilco_api::model::predict_one;
 use ebpilco_api::observer::Silent;
 use ebpilco_api::testing::check_dynamics_model;
 use ebpilco_api::{Bounds, DynamicsModel, PositionVelocity, SystemSpec, Transitions};
+use ebpilco_gp::kernel::{Polynomial, Quadratic};
 use ebpilco_gp::{FullStateGp, GpConfig, SeArd, Sod, SodMode, SpeedIntegrationGp};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -98,6 +100,90 @@ fn full_state_gp_conforms() {
     check_dynamics_model(&model, &check_points(&d));
 }
 
+fn polynomial(degree: usize) -> GpConfig {
+    GpConfig {
+        polynomial_degree: degree,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn speed_integration_gp_with_a_polynomial_part_conforms() {
+    let d = data(1, 60, 0.01);
+    for degree in [1, 2] {
+        let mut model = SpeedIntegrationGp::new(polynomial(degree)).unwrap();
+        let report = model.fit(&spec(), &d, &mut Silent).unwrap();
+        let names: Vec<&str> = report.outputs[0]
+            .hyperparameters
+            .iter()
+            .map(|(k, _)| k.as_str())
+            .collect();
+        assert!(
+            names.contains(&"poly_offset") && names.contains(&"poly_linear[u]"),
+            "{names:?}"
+        );
+        assert_eq!(names.contains(&"poly_a[cos(q)]"), degree == 2, "{names:?}");
+        let h = &model.ensemble().unwrap().outputs[1].posterior.hyper;
+        assert_eq!(h.polynomial_degree(), degree);
+        check_dynamics_model(&model, &check_points(&d));
+    }
+}
+
+#[test]
+fn full_state_gp_with_a_polynomial_part_conforms() {
+    let d = data(2, 60, 0.01);
+    for degree in [1, 2] {
+        let mut model = FullStateGp::new(polynomial(degree)).unwrap();
+        model.fit(&spec(), &d, &mut Silent).unwrap();
+        check_dynamics_model(&model, &check_points(&d));
+    }
+}
+
+/// Fixed polynomial scales of order one, so that every term of the derivatives
+/// matters (a fit may shrink some scales to nothing, which would hide a wrong term).
+fn fixed_polynomial(degree: usize) -> GpConfig {
+    GpConfig {
+        lengthscales: Some(vec![1.3, 2.0, 0.7, 0.9, 1.1, 2.5]),
+        signal_std: Some(0.8),
+        noise_std: Some(0.05),
+        train: false,
+        polynomial_degree: degree,
+        polynomial_linear: Some(vec![0.3, 0.5, 0.2, 0.8, 0.6, 0.25]),
+        polynomial_offset: Some(0.4),
+        polynomial_a: (degree > 1).then(|| vec![0.5, 0.9, 0.4, 1.2, 0.7, 0.3]),
+        polynomial_b: (degree > 1).then(|| vec![0.6, 0.2, 0.5, 0.9, 1.1, 0.35]),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn both_models_with_fixed_order_one_polynomial_scales_conform() {
+    let d = data(8, 60, 0.01);
+    for degree in [1, 2] {
+        let mut speed = SpeedIntegrationGp::new(fixed_polynomial(degree)).unwrap();
+        speed.fit(&spec(), &d, &mut Silent).unwrap();
+        check_dynamics_model(&speed, &check_points(&d));
+        let mut full = FullStateGp::new(fixed_polynomial(degree)).unwrap();
+        full.fit(&spec(), &d, &mut Silent).unwrap();
+        check_dynamics_model(&full, &check_points(&d));
+    }
+}
+
+#[test]
+fn sod_model_with_a_polynomial_part_conforms_and_keeps_fewer_points() {
+    let d = data(3, 120, 0.01);
+    let config = GpConfig {
+        sod: Some(Sod::default()),
+        ..polynomial(2)
+    };
+    let mut model = SpeedIntegrationGp::new(config).unwrap();
+    let report = model.fit(&spec(), &d, &mut Silent).unwrap();
+    for o in &report.outputs {
+        assert!(o.points_kept < o.points && o.points_kept > 5, "{o:?}");
+    }
+    check_dynamics_model(&model, &check_points(&d));
+}
+
 #[test]
 fn sod_model_conforms_and_keeps_fewer_points() {
     let d = data(3, 120, 0.01);
@@ -128,7 +214,14 @@ fn dense_posterior(z: &[Vec<f64>], y: &[f64], h: &SeArd, q: &[f64]) -> (f64, f64
             .zip(&h.lengthscales)
             .map(|((x, y), l)| (x - y).powi(2) / (l * l))
             .sum();
-        h.signal_std.powi(2) * (-e).exp()
+        let se = h.signal_std.powi(2) * (-e).exp();
+        // φ(z) = [c_d z_d, c_0]: k1 = φ(a)·φ(b); k2 = (Σ (a_d z_d)(a_d z'_d))(Σ (b_d z_d)(b_d z'_d)).
+        let poly = h.polynomial.as_ref().map_or(0.0, |p| {
+            let dot = |s: &[f64]| -> f64 { (0..a.len()).map(|d| (s[d] * a[d]) * (s[d] * b[d])).sum() };
+            let k1 = dot(&p.linear) + p.offset.powi(2);
+            k1 + p.quadratic.as_ref().map_or(0.0, |q| dot(&q.a) * dot(&q.b))
+        });
+        se + poly
     };
     let kq: Vec<f64> = z.iter().map(|zi| k(zi, q)).collect();
     // Augmented system Γ [a | b] = [y | k*].
@@ -167,6 +260,28 @@ fn dense_posterior(z: &[Vec<f64>], y: &[f64], h: &SeArd, q: &[f64]) -> (f64, f64
 
 #[test]
 fn fixed_hyperparameters_match_the_dense_closed_form_to_1e_9() {
+    fixed_hyperparameters_match_the_dense_closed_form(None);
+}
+
+#[test]
+fn fixed_hyperparameters_with_a_polynomial_part_match_the_dense_closed_form_to_1e_9() {
+    let linear = vec![0.3, 0.5, 0.2, 0.8, 0.6, 0.25];
+    fixed_hyperparameters_match_the_dense_closed_form(Some(Polynomial {
+        linear: linear.clone(),
+        offset: 0.4,
+        quadratic: None,
+    }));
+    fixed_hyperparameters_match_the_dense_closed_form(Some(Polynomial {
+        linear,
+        offset: 0.4,
+        quadratic: Some(Quadratic {
+            a: vec![0.5, 0.9, 0.4, 1.2, 0.7, 0.3],
+            b: vec![0.6, 0.2, 0.5, 0.9, 1.1, 0.35],
+        }),
+    }));
+}
+
+fn fixed_hyperparameters_match_the_dense_closed_form(polynomial: Option<Polynomial>) {
     let d = data(4, 60, 0.01);
     let ls = vec![1.3, 2.0, 0.7, 0.9, 1.1, 2.5];
     let config = GpConfig {
@@ -174,6 +289,17 @@ fn fixed_hyperparameters_match_the_dense_closed_form_to_1e_9() {
         signal_std: Some(0.8),
         noise_std: Some(0.05),
         train: false,
+        polynomial_degree: polynomial.as_ref().map_or(0, Polynomial::degree),
+        polynomial_linear: polynomial.as_ref().map(|p| p.linear.clone()),
+        polynomial_offset: polynomial.as_ref().map(|p| p.offset),
+        polynomial_a: polynomial
+            .as_ref()
+            .and_then(|p| p.quadratic.as_ref())
+            .map(|q| q.a.clone()),
+        polynomial_b: polynomial
+            .as_ref()
+            .and_then(|p| p.quadratic.as_ref())
+            .map(|q| q.b.clone()),
         ..Default::default()
     };
     let mut model = FullStateGp::new(config).unwrap();
@@ -183,6 +309,7 @@ fn fixed_hyperparameters_match_the_dense_closed_form_to_1e_9() {
         lengthscales: ls,
         signal_std: 0.8,
         noise_std: 0.05,
+        polynomial: polynomial.clone(),
     };
     // Features as the docs define them: p, p_dot, q_dot, sin q, cos q, u.
     let feat = |x: &[f64], u: &[f64]| vec![x[0], x[1], x[3], x[2].sin(), x[2].cos(), u[0]];
@@ -203,7 +330,10 @@ fn fixed_hyperparameters_match_the_dense_closed_form_to_1e_9() {
                 .max((var[i] - v_ref).abs());
         }
     }
-    println!("max deviation from the dense posterior: {worst:.2e}");
+    println!(
+        "max deviation from the dense posterior (polynomial degree {}): {worst:.2e}",
+        h.polynomial_degree()
+    );
     assert!(worst < 1e-9, "deviation {worst:.3e}");
 }
 
@@ -316,4 +446,182 @@ fn model_json_round_trip_keeps_the_config_and_the_fit() {
             .unwrap_err()
             .to_string();
     assert!(err.contains("unknown field `trian`"), "{err}");
+}
+
+#[test]
+fn bad_polynomial_configs_are_errors_naming_the_key() {
+    let err = polynomial(3).check().unwrap_err().to_string();
+    assert!(
+        err.starts_with("polynomial_degree") && err.contains("0 (SE kernel only), 1 or 2, got 3"),
+        "{err}"
+    );
+    let err = serde_json::from_str::<Box<dyn DynamicsModel>>(
+        r#"{"type":"SpeedIntegrationGp","polynomial_degree":3}"#,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("polynomial_degree"), "{err}");
+    let err = GpConfig {
+        polynomial_a: Some(vec![1.0; 6]),
+        ..polynomial(1)
+    }
+    .check()
+    .unwrap_err()
+    .to_string();
+    assert!(err.starts_with("polynomial_a") && err.contains(">= 2"), "{err}");
+    let err = GpConfig {
+        polynomial_offset: Some(-1.0),
+        ..polynomial(2)
+    }
+    .check()
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.starts_with("polynomial_offset") && err.contains("positive"),
+        "{err}"
+    );
+    let fixed_se = GpConfig {
+        lengthscales: Some(vec![1.0; 6]),
+        signal_std: Some(1.0),
+        noise_std: Some(0.1),
+        train: false,
+        ..polynomial(2)
+    };
+    let err = fixed_se.check().unwrap_err().to_string();
+    assert!(
+        err.starts_with("train") && err.contains("polynomial_linear"),
+        "{err}"
+    );
+    let mut wrong = FullStateGp::new(GpConfig {
+        polynomial_b: Some(vec![1.0; 4]),
+        ..polynomial(2)
+    })
+    .unwrap();
+    let err = wrong
+        .fit(&spec(), &data(6, 20, 0.01), &mut Silent)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("polynomial_b") && err.contains("6 GP features"),
+        "{err}"
+    );
+}
+
+/// Experiment runs resume only if their re-serialised config is byte-identical, so a
+/// config without the polynomial part must serialise exactly as before it existed
+/// (this string was written by the code before), and `polynomial_degree` appears only
+/// when set.
+#[test]
+fn configs_without_a_polynomial_part_serialise_as_before() {
+    let before = r#"{"train":true,"train_signal":false,"min_noise_std":0.0001,"warm_start":false,"optimizer":{"method":"lbfgs","max_iterations":200,"value_tolerance":1e-9}}"#;
+    assert_eq!(serde_json::to_string(&GpConfig::default()).unwrap(), before);
+    let back: GpConfig = serde_json::from_str(before).unwrap();
+    assert_eq!(back, GpConfig::default());
+    let with = serde_json::to_string(&polynomial(2)).unwrap();
+    assert!(with.ends_with(r#""polynomial_degree":2}"#), "{with}");
+    assert_eq!(serde_json::from_str::<GpConfig>(&with).unwrap(), polynomial(2));
+}
+
+/// A fitted `model.json` written by the code before the polynomial part existed (SoD
+/// on, three transitions) still loads, predicts bit for bit what that code predicted,
+/// and re-serialises to the same JSON.
+#[test]
+fn a_model_json_from_before_the_polynomial_part_still_loads() {
+    let json = r#"{"type":"SpeedIntegrationGp","fitted":{"outputs":[{"hyperparameters":{"lengthscales":[0.3856156245078208,2.1265322047243105,2052075732999.363,41526421.845353514,339.0130466286273,28.174580469592883],"noise_std":0.00010000241681779112,"signal_std":1.0},"inputs":[[0.0,0.1,-0.2,0.29552020666133955,0.955336489125606,1.0],[0.01,0.2,-0.4,0.28595222510483553,0.9582438755126972,-0.5],[0.02,0.15,-0.1,0.26673143668883115,0.9637708963658905,-2.0]],"name":"delta p_dot","targets":[0.1,-0.05000000000000002,-0.09999999999999999]},{"hyperparameters":{"lengthscales":[0.8195394764757403,0.53678877462071,3.3281441756587116e+30,264862866782516.16,238.8502327332941,8.58718821048335],"noise_std":0.0001,"signal_std":1.0},"inputs":[[0.0,0.1,-0.2,0.29552020666133955,0.955336489125606,1.0],[0.01,0.2,-0.4,0.28595222510483553,0.9582438755126972,-0.5],[0.02,0.15,-0.1,0.26673143668883115,0.9637708963658905,-2.0]],"name":"delta q_dot","targets":[-0.2,0.30000000000000004,0.4]}],"spec":{"angles":[2],"dt":0.05,"input_bounds":[{"lower":-3.0,"upper":3.0}],"input_names":["u"],"position_velocity":[{"position":0,"velocity":1},{"position":2,"velocity":3}],"state_names":["p","p_dot","q","q_dot"]}},"min_noise_std":0.0001,"optimizer":{"max_iterations":200,"method":"lbfgs","value_tolerance":1e-9},"sod":{"mode":"relative","threshold":0.5},"train":true,"train_signal":false,"warm_start":false}"#;
+    let model: Box<dyn DynamicsModel> = serde_json::from_str(json).unwrap();
+    let (mean, var) = predict_one(model.as_ref(), &[0.0, 0.1, 0.2, 0.0], &[0.5]).unwrap();
+    assert_eq!(
+        mean,
+        [
+            0.006935690804526986,
+            0.1774276321810794,
+            0.1970188741694681,
+            -0.11924503322127644
+        ]
+    );
+    assert_eq!(
+        var,
+        [
+            8.034937713343254e-8,
+            0.00012855900341349202,
+            5.296805382214686e-7,
+            0.0008474888611543496
+        ]
+    );
+    let again = serde_json::to_string(&model).unwrap();
+    assert_eq!(again, json);
+}
+
+#[test]
+fn model_json_round_trip_keeps_the_polynomial_part() {
+    let d = data(7, 40, 0.01);
+    let mut model = SpeedIntegrationGp::new(polynomial(2)).unwrap();
+    model.fit(&spec(), &d, &mut Silent).unwrap();
+    let boxed: Box<dyn DynamicsModel> = Box::new(model);
+    let json = serde_json::to_string(&boxed).unwrap();
+    assert!(json.contains(r#""polynomial":{"linear":["#) && json.contains(r#""quadratic":{"a":["#));
+    let back: Box<dyn DynamicsModel> = serde_json::from_str(&json).unwrap();
+    assert_eq!(serde_json::to_string(&back).unwrap(), json);
+    let (x, u) = (&d.states[5], &d.inputs[5]);
+    assert_eq!(
+        predict_one(back.as_ref(), x, u).unwrap(),
+        predict_one(boxed.as_ref(), x, u).unwrap()
+    );
+    // A stored polynomial part of the wrong size is an error, not a panic.
+    let bad = json.replacen(r#""linear":["#, r#""linear":[1.0,"#, 1);
+    let err = serde_json::from_str::<Box<dyn DynamicsModel>>(&bad)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("polynomial kernel part needs 6 scales"), "{err}");
+}
+
+/// The kit batches only three rows; this checks a batch of 21 (more than one SIMD
+/// block of the hot loops, plus a remainder) row by row against single-row
+/// predictions and backward passes, which the kit checks against finite differences.
+#[test]
+fn polynomial_batches_of_full_blocks_equal_single_rows() {
+    let d = data(9, 60, 0.01);
+    let (nx, nu, m) = (4, 1, 21);
+    for degree in [1, 2] {
+        let mut model = SpeedIntegrationGp::new(fixed_polynomial(degree)).unwrap();
+        model.fit(&spec(), &d, &mut Silent).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(degree as u64);
+        let x: Vec<f64> = (0..m)
+            .flat_map(|i| d.states[2 * i].clone())
+            .map(|v| v + rng.random_range(-0.1..0.1))
+            .collect();
+        let u: Vec<f64> = (0..m).map(|i| d.inputs[2 * i + 1][0]).collect();
+        let (gm, gv): (Vec<f64>, Vec<f64>) = (0..m * nx)
+            .map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
+            .unzip();
+        let mut tape = model.new_tape(m).unwrap();
+        let (mut mean, mut var) = (vec![0.0; m * nx], vec![0.0; m * nx]);
+        model.predict(&x, &u, &mut tape, &mut mean, &mut var).unwrap();
+        let (mut dx, mut du) = (vec![0.0; m * nx], vec![0.0; m * nu]);
+        model.backward(&mut tape, &gm, &gv, &mut dx, &mut du).unwrap();
+        let mut worst = 0.0f64;
+        for p in 0..m {
+            let (rows, urow) = (p * nx..(p + 1) * nx, p..p + 1);
+            let mut t1 = model.new_tape(1).unwrap();
+            let (mut m1, mut v1) = (vec![0.0; nx], vec![0.0; nx]);
+            model
+                .predict(&x[rows.clone()], &u[urow.clone()], &mut t1, &mut m1, &mut v1)
+                .unwrap();
+            let (mut dx1, mut du1) = (vec![0.0; nx], vec![0.0; nu]);
+            model
+                .backward(&mut t1, &gm[rows.clone()], &gv[rows.clone()], &mut dx1, &mut du1)
+                .unwrap();
+            let pairs = mean[rows.clone()]
+                .iter()
+                .zip(&m1)
+                .chain(var[rows.clone()].iter().zip(&v1))
+                .chain(dx[rows].iter().zip(&dx1))
+                .chain(du[urow].iter().zip(&du1));
+            for (a, b) in pairs {
+                worst = worst.max((a - b).abs() / b.abs().max(1e-3));
+            }
+        }
+        println!("degree {degree}: batch of {m} vs single rows, max relative deviation {worst:.2e}");
+        assert!(worst < 1e-9, "degree {degree}: deviation {worst:.3e}");
+    }
 }
