@@ -66,6 +66,8 @@ pub fn bench_plant(plant: &mut dyn Plant, seconds: f64, repeats: usize, seed: u6
 pub struct GpBenchRow {
     /// Training points per GP.
     pub n: usize,
+    /// Degree of the polynomial kernel part (0 = SE kernel only).
+    pub polynomial_degree: usize,
     /// Particles per prediction.
     pub particles: usize,
     /// Threads.
@@ -84,136 +86,160 @@ pub struct GpBenchRow {
     pub fit_s: f64,
 }
 
-/// Runs `ebpilco bench gp` and prints its table and JSON lines.
+/// Runs `ebpilco bench gp` and prints its table and JSON lines: for every training-set
+/// size in `ns`, one row per polynomial degree in `degrees` (0 = SE kernel only), so
+/// kernels are compared in the same run.
 pub fn gp_report(
     ns: &[usize],
+    degrees: &[usize],
     particles: usize,
     threads: usize,
     repeats: usize,
 ) -> Result<Vec<GpBenchRow>, Error> {
-    use ebpilco_api::DynamicsModel;
-    use ebpilco_api::observer::Silent;
-    use rayon::prelude::*;
-
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| Error::invalid("--threads", e.to_string()))?;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!(
-        "GP speed-integration model of the cart-pole (2 GPs, SE-ARD, 6 features), {particles} particles, \
-         {threads} thread(s), {cores} cores, {repeats} repeats, medians"
+        "GP speed-integration model of the cart-pole (2 GPs, SE-ARD + polynomial part of degree P, 6 features), \
+         {particles} particles, {threads} thread(s), {cores} cores, {repeats} repeats, medians"
     );
     println!(
-        "{:>5} {:>12} {:>16} {:>12} {:>8} {:>8} {:>10}",
-        "N", "predict ms", "pred+back ms", "K*Γ⁻¹ ms", "GFLOP/s", "ratio", "fit s"
+        "{:>5} {:>2} {:>12} {:>16} {:>12} {:>8} {:>8} {:>10}",
+        "N", "P", "predict ms", "pred+back ms", "K*Γ⁻¹ ms", "GFLOP/s", "ratio", "fit s"
     );
     let mut rows = Vec::new();
     for &n in ns {
-        let mut plant = ebpilco_plants::CartPoleOde::default();
-        let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
-        data.states.truncate(n);
-        data.inputs.truncate(n);
-        data.next_states.truncate(n);
-        let spec = Plant::spec(&plant);
-        let mut model = ebpilco_gp::SpeedIntegrationGp::default();
-        let fit = time_repeats(repeats.clamp(1, 3), || {
-            let mut m = ebpilco_gp::SpeedIntegrationGp::default();
-            m.fit(&spec, &data, &mut Silent).expect("fit on synthetic data");
-        });
-        model.fit(&spec, &data, &mut Silent)?;
-        // Particles around the data, as in a rollout.
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let (nx, nu) = (spec.state_dim(), spec.input_dim());
-        let (mut x, mut u) = (
-            Vec::with_capacity(particles * nx),
-            Vec::with_capacity(particles * nu),
-        );
-        for _ in 0..particles {
-            let i = rng.random_range(0..data.len());
-            x.extend(data.states[i].iter().map(|v| v + rng.random_range(-0.05..0.05)));
-            u.extend(data.inputs[i].iter().copied());
+        for &degree in degrees {
+            rows.push(gp_case(n, degree, particles, threads, repeats, &pool)?);
         }
-        let block = particles.div_ceil(threads);
-        let chunks: Vec<(usize, usize)> = (0..particles)
-            .step_by(block)
-            .map(|s| (s, (s + block).min(particles)))
-            .collect();
-        let mut tapes: Vec<_> = chunks
-            .iter()
-            .map(|(s, e)| model.new_tape(e - s))
-            .collect::<Result<_, _>>()?;
-        let mut outs: Vec<_> = chunks.iter().map(|(s, e)| vec![0.0; (e - s) * nx]).collect();
-        let run = |tapes: &mut Vec<ebpilco_api::Tape>, outs: &mut Vec<Vec<f64>>, backward: bool| {
-            pool.install(|| {
-                tapes
-                    .par_iter_mut()
-                    .zip(outs.par_iter_mut())
-                    .zip(chunks.par_iter())
-                    .for_each(|((tape, out), &(s, e))| {
-                        let rows = e - s;
-                        let (mut mean, mut var) = (vec![0.0; rows * nx], vec![0.0; rows * nx]);
-                        model
-                            .predict(&x[s * nx..e * nx], &u[s * nu..e * nu], tape, &mut mean, &mut var)
-                            .expect("predict");
-                        if backward {
-                            let (mut dx, mut du) = (vec![0.0; rows * nx], vec![0.0; rows * nu]);
-                            model
-                                .backward(tape, &mean, &var, &mut dx, &mut du)
-                                .expect("backward");
-                            out.copy_from_slice(&dx);
-                        } else {
-                            out.copy_from_slice(&mean);
-                        }
-                    })
-            })
-        };
-        let predict = time_repeats(repeats, || run(&mut tapes, &mut outs, false));
-        let predict_backward = time_repeats(repeats, || run(&mut tapes, &mut outs, true));
-        // The dominant products alone, blocked the same way.
-        let gamma_inv = faer::Mat::<f64>::from_fn(n, n, |i, j| 1.0 / (1.0 + (i as f64 - j as f64).abs()));
-        let kstar: Vec<faer::Mat<f64>> = chunks
-            .iter()
-            .map(|(s, e)| faer::Mat::from_fn(e - s, n, |i, j| ((i + j) % 7) as f64))
-            .collect();
-        let mut dst: Vec<faer::Mat<f64>> = chunks.iter().map(|(s, e)| faer::Mat::zeros(e - s, n)).collect();
-        let gemm = time_repeats(repeats, || {
-            pool.install(|| {
-                dst.par_iter_mut().zip(kstar.par_iter()).for_each(|(d, k)| {
-                    for _ in 0..2 {
-                        ebpilco_gp::linalg::matmul(d.as_mut(), k.as_ref(), gamma_inv.as_ref());
-                    }
-                })
-            })
-        });
-        let flops = 2.0 * 2.0 * (particles * n * n) as f64;
-        let row = GpBenchRow {
-            n,
-            particles,
-            threads,
-            predict_s: predict.median_s,
-            predict_backward_s: predict_backward.median_s,
-            gemm_s: gemm.median_s,
-            gflops: flops / gemm.median_s / 1e9,
-            ratio: predict_backward.median_s / gemm.median_s,
-            fit_s: fit.median_s,
-        };
-        println!(
-            "{:>5} {:>12.3} {:>16.3} {:>12.3} {:>8.1} {:>8.2} {:>10.3}",
-            n,
-            row.predict_s * 1e3,
-            row.predict_backward_s * 1e3,
-            row.gemm_s * 1e3,
-            row.gflops,
-            row.ratio,
-            row.fit_s
-        );
-        rows.push(row);
     }
     for row in &rows {
         println!("{}", serde_json::to_string(row).expect("plain numbers"));
     }
     Ok(rows)
+}
+
+/// One row of [`gp_report`].
+fn gp_case(
+    n: usize,
+    degree: usize,
+    particles: usize,
+    threads: usize,
+    repeats: usize,
+    pool: &rayon::ThreadPool,
+) -> Result<GpBenchRow, Error> {
+    use ebpilco_api::DynamicsModel;
+    use ebpilco_api::observer::Silent;
+    use rayon::prelude::*;
+
+    let config = ebpilco_gp::GpConfig {
+        polynomial_degree: degree,
+        ..Default::default()
+    };
+    config.check()?;
+    let mut plant = ebpilco_plants::CartPoleOde::default();
+    let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
+    data.states.truncate(n);
+    data.inputs.truncate(n);
+    data.next_states.truncate(n);
+    let spec = Plant::spec(&plant);
+    let mut model = ebpilco_gp::SpeedIntegrationGp::new(config.clone())?;
+    let fit = time_repeats(repeats.clamp(1, 3), || {
+        let mut m = ebpilco_gp::SpeedIntegrationGp::new(config.clone()).expect("checked above");
+        m.fit(&spec, &data, &mut Silent).expect("fit on synthetic data");
+    });
+    model.fit(&spec, &data, &mut Silent)?;
+    // Particles around the data, as in a rollout.
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (nx, nu) = (spec.state_dim(), spec.input_dim());
+    let (mut x, mut u) = (
+        Vec::with_capacity(particles * nx),
+        Vec::with_capacity(particles * nu),
+    );
+    for _ in 0..particles {
+        let i = rng.random_range(0..data.len());
+        x.extend(data.states[i].iter().map(|v| v + rng.random_range(-0.05..0.05)));
+        u.extend(data.inputs[i].iter().copied());
+    }
+    let block = particles.div_ceil(threads);
+    let chunks: Vec<(usize, usize)> = (0..particles)
+        .step_by(block)
+        .map(|s| (s, (s + block).min(particles)))
+        .collect();
+    let mut tapes: Vec<_> = chunks
+        .iter()
+        .map(|(s, e)| model.new_tape(e - s))
+        .collect::<Result<_, _>>()?;
+    let mut outs: Vec<_> = chunks.iter().map(|(s, e)| vec![0.0; (e - s) * nx]).collect();
+    let run = |tapes: &mut Vec<ebpilco_api::Tape>, outs: &mut Vec<Vec<f64>>, backward: bool| {
+        pool.install(|| {
+            tapes
+                .par_iter_mut()
+                .zip(outs.par_iter_mut())
+                .zip(chunks.par_iter())
+                .for_each(|((tape, out), &(s, e))| {
+                    let rows = e - s;
+                    let (mut mean, mut var) = (vec![0.0; rows * nx], vec![0.0; rows * nx]);
+                    model
+                        .predict(&x[s * nx..e * nx], &u[s * nu..e * nu], tape, &mut mean, &mut var)
+                        .expect("predict");
+                    if backward {
+                        let (mut dx, mut du) = (vec![0.0; rows * nx], vec![0.0; rows * nu]);
+                        model
+                            .backward(tape, &mean, &var, &mut dx, &mut du)
+                            .expect("backward");
+                        out.copy_from_slice(&dx);
+                    } else {
+                        out.copy_from_slice(&mean);
+                    }
+                })
+        })
+    };
+    let predict = time_repeats(repeats, || run(&mut tapes, &mut outs, false));
+    let predict_backward = time_repeats(repeats, || run(&mut tapes, &mut outs, true));
+    // The dominant products alone, blocked the same way.
+    let gamma_inv = faer::Mat::<f64>::from_fn(n, n, |i, j| 1.0 / (1.0 + (i as f64 - j as f64).abs()));
+    let kstar: Vec<faer::Mat<f64>> = chunks
+        .iter()
+        .map(|(s, e)| faer::Mat::from_fn(e - s, n, |i, j| ((i + j) % 7) as f64))
+        .collect();
+    let mut dst: Vec<faer::Mat<f64>> = chunks.iter().map(|(s, e)| faer::Mat::zeros(e - s, n)).collect();
+    let gemm = time_repeats(repeats, || {
+        pool.install(|| {
+            dst.par_iter_mut().zip(kstar.par_iter()).for_each(|(d, k)| {
+                for _ in 0..2 {
+                    ebpilco_gp::linalg::matmul(d.as_mut(), k.as_ref(), gamma_inv.as_ref());
+                }
+            })
+        })
+    });
+    let flops = 2.0 * 2.0 * (particles * n * n) as f64;
+    let row = GpBenchRow {
+        n,
+        polynomial_degree: degree,
+        particles,
+        threads,
+        predict_s: predict.median_s,
+        predict_backward_s: predict_backward.median_s,
+        gemm_s: gemm.median_s,
+        gflops: flops / gemm.median_s / 1e9,
+        ratio: predict_backward.median_s / gemm.median_s,
+        fit_s: fit.median_s,
+    };
+    println!(
+        "{:>5} {:>2} {:>12.3} {:>16.3} {:>12.3} {:>8.1} {:>8.2} {:>10.3}",
+        n,
+        degree,
+        row.predict_s * 1e3,
+        row.predict_backward_s * 1e3,
+        row.gemm_s * 1e3,
+        row.gflops,
+        row.ratio,
+        row.fit_s
+    );
+    Ok(row)
 }
 
 /// One row of `ebpilco bench step`.

@@ -227,6 +227,10 @@ enum BenchCommand {
         /// Training-set sizes.
         #[arg(long, value_delimiter = ',', default_values_t = [60usize, 120, 240, 360])]
         n: Vec<usize>,
+        /// Degrees of the polynomial kernel part to time, e.g. `0,2` (0 = SE kernel
+        /// only, the default; each degree is one row per training-set size).
+        #[arg(long, value_delimiter = ',', default_values_t = [0usize])]
+        polynomial_degree: Vec<usize>,
         /// Particles per prediction.
         #[arg(long, default_value_t = 400)]
         particles: usize,
@@ -288,6 +292,7 @@ fn run(cli: Cli) -> Result<()> {
         }) => bench_plants(&configs, seconds, repeats, seed),
         Command::Bench(BenchCommand::Gp {
             n,
+            polynomial_degree,
             particles,
             threads,
             repeats,
@@ -295,7 +300,10 @@ fn run(cli: Cli) -> Result<()> {
             if particles == 0 || threads == 0 || repeats == 0 || n.contains(&0) {
                 bail!("--n, --particles, --threads and --repeats must be positive");
             }
-            bench::gp_report(&n, particles, threads, repeats)?;
+            if let Some(d) = polynomial_degree.iter().find(|&&d| d > 2) {
+                bail!("--polynomial-degree must be 0, 1 or 2, got {d}");
+            }
+            bench::gp_report(&n, &polynomial_degree, particles, threads, repeats)?;
             Ok(())
         }
         Command::Bench(BenchCommand::Step {
