@@ -169,24 +169,30 @@ impl<'a> NegLogLikelihood<'a> {
         } else {
             self.fixed_log_signal
         };
-        let exp = |v: &[f64]| v.iter().map(|x| x.exp()).collect::<Vec<f64>>();
-        let s = self.poly_start();
         SeArd {
-            lengthscales: exp(&t[..dim]),
+            lengthscales: t[..dim].iter().map(|v| v.exp()).collect(),
             signal_std: log_signal.exp(),
             noise_std: (self.min_noise_var + (2.0 * t[t.len() - 1]).exp()).sqrt(),
-            polynomial: (self.degree > 0).then(|| Polynomial {
-                linear: exp(&t[s..s + dim]),
-                offset: t[s + dim].exp(),
-                quadratic: (self.degree > 1).then(|| Quadratic {
-                    a: exp(&t[s + dim + 1..s + 2 * dim + 1]),
-                    b: exp(&t[s + 2 * dim + 1..s + 3 * dim + 1]),
-                }),
+            polynomial: (self.degree > 0).then(|| self.polynomial_from_theta(t)),
+        }
+    }
+
+    #[inline(never)]
+    fn polynomial_from_theta(&self, t: &[f64]) -> Polynomial {
+        let (dim, s) = (self.diff2.len(), self.poly_start());
+        let exp = |v: &[f64]| v.iter().map(|x| x.exp()).collect::<Vec<f64>>();
+        Polynomial {
+            linear: exp(&t[s..s + dim]),
+            offset: t[s + dim].exp(),
+            quadratic: (self.degree > 1).then(|| Quadratic {
+                a: exp(&t[s + dim + 1..s + 2 * dim + 1]),
+                b: exp(&t[s + 2 * dim + 1..s + 3 * dim + 1]),
             }),
         }
     }
 
     /// Adds the polynomial part of `h` to the lower triangle of `gamma`.
+    #[inline(never)]
     fn add_polynomial(&self, p: &Polynomial, gamma: &mut Mat<f64>) {
         let (n, dim) = (self.y.len(), self.diff2.len());
         let offset2 = p.offset * p.offset;
@@ -208,9 +214,19 @@ impl<'a> NegLogLikelihood<'a> {
         }
     }
 
-    /// Adds `∂L/∂(polynomial log-scales)` into `grad[s..]` given the lower triangle
-    /// of `W = Γ⁻¹ − ααᵀ`.
-    fn polynomial_gradient(&self, p: &Polynomial, w: &Mat<f64>, grad: &mut [f64]) {
+    /// Adds `∂L/∂(polynomial log-scales)` into `grad[s..]` given `Γ⁻¹` and `α`, via
+    /// `W = Γ⁻¹ − ααᵀ`. (Kept out of line, so that the SE loops of
+    /// `value_and_gradient` compile as they did without the polynomial part.)
+    #[inline(never)]
+    fn polynomial_gradient(&self, p: &Polynomial, inv: &Mat<f64>, alpha: &[f64], grad: &mut [f64]) {
+        let n = self.y.len();
+        let w = Mat::from_fn(n, n, |i, j| {
+            if i >= j {
+                inv[(i, j)] - alpha[i] * alpha[j]
+            } else {
+                0.0
+            }
+        });
         let (n, dim, s) = (self.y.len(), self.diff2.len(), self.poly_start());
         let sq = |v: &[f64]| v.iter().map(|s| s * s).collect::<Vec<f64>>();
         let c2 = sq(&p.linear);
@@ -279,6 +295,11 @@ impl Objective for NegLogLikelihood<'_> {
         // W = Γ⁻¹ − ααᵀ; ∂L/∂θ = ½ Σ_ij W_ij ∂Γ_ij/∂θ (symmetric: off-diagonal twice).
         let inv = linalg::inverse_from_cholesky(&l);
         grad.iter_mut().for_each(|g| *g = 0.0);
+        // The polynomial entries of the gradient first: they are disjoint from the SE
+        // ones, and the SE loop below then compiles as it did without them.
+        if let Some(p) = &h.polynomial {
+            self.polynomial_gradient(p, &inv, &alpha, grad);
+        }
         let mut trace_w = 0.0;
         let mut sum_wk = 0.0;
         for j in 0..n {
@@ -290,9 +311,10 @@ impl Objective for NegLogLikelihood<'_> {
                 if i == j {
                     trace_w += w;
                 } else {
-                    for d in 0..dim {
-                        // ∂K/∂log ℓ_d = 2 K Δ²/ℓ_d²
-                        grad[d] += wk * self.diff2[d][(i, j)] * inv_ls2[d];
+                    // ∂K/∂log ℓ_d = 2 K Δ²/ℓ_d² (zipped slices: no bounds checks, the
+                    // same arithmetic as indexing)
+                    for ((g, d2), il) in grad[..dim].iter_mut().zip(&self.diff2).zip(&inv_ls2) {
+                        *g += wk * d2[(i, j)] * il;
                     }
                 }
             }
@@ -302,16 +324,6 @@ impl Objective for NegLogLikelihood<'_> {
         }
         let excess = noise_var - self.min_noise_var;
         grad[t.len() - 1] = trace_w * excess; // ½ tr(W) · 2 e^{2ρ}
-        if let Some(p) = &h.polynomial {
-            let w = Mat::from_fn(n, n, |i, j| {
-                if i >= j {
-                    inv[(i, j)] - alpha[i] * alpha[j]
-                } else {
-                    0.0
-                }
-            });
-            self.polynomial_gradient(p, &w, grad);
-        }
         if value.is_finite() { value } else { f64::INFINITY }
     }
 }
