@@ -141,7 +141,7 @@ fn subset_of_data_keeps_fewer_points_at_nearly_the_same_accuracy() {
 /// points in 6-D leave the SE part little to interpolate from. (The floor, the true
 /// dynamics from the noisy state against the noisy next state, is 0.020–0.030 here.)
 /// Tried and not enough: training `λ` too (theta_dot median 0.078), L-BFGS instead of
-/// Adam (0.077–0.100 over five starting points, and it finds poorer optima of p_dot's likelihood on several
+/// Adam (0.077–0.100 over six starting points, and it finds poorer optima of p_dot's likelihood on several
 /// seeds: p_dot median up to 0.063), 5000 Adam epochs or lr 0.03 (0.079), keeping
 /// the best likelihood of nine starts (0.080). With four rollouts (240 points) the
 /// same model reaches 0.039 (see the subset-of-data test below). The asserts pin
