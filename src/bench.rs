@@ -139,12 +139,7 @@ fn gp_case(
         ..Default::default()
     };
     config.check()?;
-    let mut plant = ebpilco_plants::CartPoleOde::default();
-    let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
-    data.states.truncate(n);
-    data.inputs.truncate(n);
-    data.next_states.truncate(n);
-    let spec = Plant::spec(&plant);
+    let (spec, data) = synthetic_cartpole(n)?;
     let mut model = ebpilco_gp::SpeedIntegrationGp::new(config.clone())?;
     let fit = time_repeats(repeats.clamp(1, 3), || {
         let mut m = ebpilco_gp::SpeedIntegrationGp::new(config.clone()).expect("checked above");
@@ -284,12 +279,7 @@ pub fn step_report(
     let mut rows = Vec::new();
     for &n in ns {
         for &with_sod in sod {
-            let mut plant = ebpilco_plants::CartPoleOde::default();
-            let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
-            data.states.truncate(n);
-            data.inputs.truncate(n);
-            data.next_states.truncate(n);
-            let spec = Plant::spec(&plant);
+            let (spec, data) = synthetic_cartpole(n)?;
             let config = ebpilco_gp::GpConfig {
                 sod: with_sod.then(ebpilco_gp::Sod::default),
                 ..Default::default()
@@ -363,4 +353,15 @@ pub fn step_report(
         println!("{}", serde_json::to_string(row).expect("plain numbers"));
     }
     Ok(rows)
+}
+
+/// `n` transitions of random-input cart-pole rollouts (3 s each, noise std 0.01,
+/// seed 1): the synthetic data every GP benchmark fits on, with the plant's spec.
+fn synthetic_cartpole(n: usize) -> ebpilco_api::Result<(ebpilco_api::SystemSpec, ebpilco_api::Transitions)> {
+    let mut plant = ebpilco_plants::CartPoleOde::default();
+    let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
+    data.states.truncate(n);
+    data.inputs.truncate(n);
+    data.next_states.truncate(n);
+    Ok((ebpilco_api::Plant::spec(&plant), data))
 }

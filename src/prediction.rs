@@ -128,6 +128,7 @@ pub fn simulate_particles(
     let mut tape = model.new_tape(m)?;
     let (mut mean, mut var) = (vec![0.0; m * nx], vec![0.0; m * nx]);
     let mut eps = vec![0.0; m * nx];
+    let mut noisy = vec![0.0; m * nu];
     let mut out = Particles {
         particles: m,
         states: Vec::with_capacity(steps + 1),
@@ -138,18 +139,19 @@ pub fn simulate_particles(
         for p in 0..m {
             policy.act(&x[p * nx..(p + 1) * nx], t, &mut u[p * nu..(p + 1) * nu])?;
         }
-        let applied = if perturb.input_noise_std > 0.0 {
-            let mut noisy = u.clone();
+        // The recorded inputs stay the policy's; the noisy ones go to the model only.
+        let applied: &[f64] = if perturb.input_noise_std > 0.0 {
+            noisy.clone_from(&u);
             for (k, v) in noisy.iter_mut().enumerate() {
                 let e: f64 = StandardNormal.sample(rng);
                 let b = &spec.input_bounds[k % nu];
                 *v = (*v + perturb.input_noise_std * e).clamp(b.lower, b.upper);
             }
-            noisy
+            &noisy
         } else {
-            u.clone()
+            &u
         };
-        model.predict(&x, &applied, &mut tape, &mut mean, &mut var)?;
+        model.predict(&x, applied, &mut tape, &mut mean, &mut var)?;
         if perturb.sample_model {
             for e in eps.iter_mut() {
                 *e = StandardNormal.sample(rng);

@@ -99,19 +99,7 @@ fn subset_of_data_keeps_fewer_points_at_nearly_the_same_accuracy() {
         "{} points: SoD kept {kept:?}; RMSE exact {e:.4?}, SoD {s:.4?}",
         train.len()
     );
-    assert!(
-        kept.iter().all(|&k| k < train.len()),
-        "kept {kept:?} of {}",
-        train.len()
-    );
-    for k in 0..2 {
-        assert!(
-            s[k] <= 1.2 * e[k],
-            "velocity {k}: SoD {:.4} vs exact {:.4}",
-            s[k],
-            e[k]
-        );
-    }
+    assert_sod_keeps_fewer_within_20_percent(&kept, train.len(), e, s);
 }
 
 /// The same ten seed pairs with the reference's SE + P(2) kernel ([`se_p2`]) beside
@@ -218,11 +206,13 @@ fn subset_of_data_with_polynomial_part_keeps_fewer_points_at_nearly_the_same_acc
         "{} points, SE+P(2): SoD kept {kept:?}; RMSE exact {e:.4?}, SoD {s:.4?}",
         train.len()
     );
-    assert!(
-        kept.iter().all(|&k| k < train.len()),
-        "kept {kept:?} of {}",
-        train.len()
-    );
+    assert_sod_keeps_fewer_within_20_percent(&kept, train.len(), e, s);
+}
+
+/// SoD kept fewer than all `n` points for each velocity GP, and its RMSE `s` is within
+/// 20 % of the exact model's `e`.
+fn assert_sod_keeps_fewer_within_20_percent(kept: &[usize], n: usize, e: [f64; 2], s: [f64; 2]) {
+    assert!(kept.iter().all(|&k| k < n), "kept {kept:?} of {n}");
     for k in 0..2 {
         assert!(
             s[k] <= 1.2 * e[k],
