@@ -219,13 +219,24 @@ impl Adam {
 
     /// One update of `x` along `-grad`.
     pub fn step(&mut self, x: &mut [f64], grad: &[f64]) {
+        self.update(x, grad, |_| 1.0);
+    }
+
+    /// One update with parameter `i`'s step multiplied by `scales[i]`. Adam's step is
+    /// scale-free (about `lr` for every parameter whatever its size), so this is Adam
+    /// on `x_i / scales[i]`: the step becomes relative to each parameter's own scale.
+    pub fn step_scaled(&mut self, x: &mut [f64], grad: &[f64], scales: &[f64]) {
+        self.update(x, grad, |i| scales[i]);
+    }
+
+    fn update(&mut self, x: &mut [f64], grad: &[f64], scale: impl Fn(usize) -> f64) {
         self.t += 1;
         let c1 = 1.0 - self.beta1.powi(self.t);
         let c2 = 1.0 - self.beta2.powi(self.t);
         for i in 0..x.len() {
             self.m[i] = self.beta1 * self.m[i] + (1.0 - self.beta1) * grad[i];
             self.v[i] = self.beta2 * self.v[i] + (1.0 - self.beta2) * grad[i] * grad[i];
-            x[i] -= self.lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + self.eps);
+            x[i] -= scale(i) * self.lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + self.eps);
         }
     }
 }
@@ -288,5 +299,38 @@ mod tests {
         let mut x = vec![1.0, -1.0];
         adam.step(&mut x, &[3.0, -0.2]);
         assert!((x[0] - 0.99).abs() < 1e-9 && (x[1] + 0.99).abs() < 1e-9, "{x:?}");
+    }
+
+    #[test]
+    fn scaled_adam_is_adam_on_the_rescaled_parameters() {
+        // f(x) = Σ a_i x_i²; Adam on y = x / s (gradient s·∂f/∂x) must give x = s·y.
+        let (a, s) = ([1.0, 4.0, 0.3], [1.0, 0.2, 5.0]);
+        let grad = |x: &[f64]| x.iter().zip(&a).map(|(x, a)| 2.0 * a * x).collect::<Vec<f64>>();
+        let (mut scaled, mut plain) = (Adam::new(3, 0.01), Adam::new(3, 0.01));
+        let mut x = vec![0.5, -1.0, 2.0];
+        let mut y: Vec<f64> = x.iter().zip(&s).map(|(x, s)| x / s).collect();
+        for _ in 0..200 {
+            let gx = grad(&x);
+            scaled.step_scaled(&mut x, &gx, &s);
+            let xy: Vec<f64> = y.iter().zip(&s).map(|(y, s)| y * s).collect();
+            let gy: Vec<f64> = grad(&xy).iter().zip(&s).map(|(g, s)| g * s).collect();
+            plain.step(&mut y, &gy);
+        }
+        for i in 0..3 {
+            // Only Adam's eps (1e-8, added to √v of differently scaled gradients) differs.
+            assert!(
+                (x[i] - s[i] * y[i]).abs() < 1e-7,
+                "x {x:?}, s·y {:?}",
+                [s[0] * y[0], s[1] * y[1], s[2] * y[2]]
+            );
+        }
+        // The first scaled step moves coordinate i by lr·s_i.
+        let mut first = Adam::new(3, 0.01);
+        let x0 = [0.5, -1.0, 2.0];
+        let mut z = x0.to_vec();
+        first.step_scaled(&mut z, &grad(&x0), &s);
+        for i in 0..3 {
+            assert!(((x0[i] - z[i]).abs() - 0.01 * s[i]).abs() < 1e-9, "{z:?}");
+        }
     }
 }

@@ -183,6 +183,12 @@ pub trait Policy: std::fmt::Debug + Send + Sync {
         }
     }
 
+    /// The natural scale of each trainable parameter (order of [`Self::parameters`];
+    /// `scales` comes filled with 1). Optimisers with scale-free steps (Adam moves every
+    /// parameter by about its learning rate) may multiply each step by it, so a step is
+    /// relative to the parameter's own size. Leaves every scale at 1 by default.
+    fn parameter_scales(&self, _scales: &mut [f64]) {}
+
     /// A tape with buffers for batches of up to `particles` rows.
     fn new_tape(&self, _particles: usize) -> Result<Tape> {
         Err(Error::invalid("policy", "this policy is not differentiable"))

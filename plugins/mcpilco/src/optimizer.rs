@@ -45,6 +45,12 @@ pub struct McPilco {
     /// Particle blocks evaluated in parallel (each with its own random stream, so
     /// results depend on this number, not on the machine's core count).
     pub blocks: usize,
+    /// Multiply each Adam step by the policy's [`Policy::parameter_scales`] (for the
+    /// RBF policy: centres move in units of their lengthscale). Off in the reference;
+    /// on for a pretrained policy, whose narrow basis functions make a centre step of
+    /// `lr` throw the policy out of its basin.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub scaled_steps: bool,
 }
 
 impl Default for McPilco {
@@ -62,6 +68,7 @@ impl Default for McPilco {
             window: 200,
             min_step: 200,
             blocks: 1,
+            scaled_steps: false,
         }
     }
 }
@@ -171,6 +178,7 @@ impl McPilco {
         let mut report = OptimizationReport::default();
         let mut theta = policy.parameters();
         let mut grad = vec![0.0; theta.len()];
+        let mut scales = vec![1.0; theta.len()];
 
         // The reference's initial cost (it uses the trial's dropout despite its name).
         let mut c_prev = f64::NAN;
@@ -243,7 +251,13 @@ impl McPilco {
             e2 = self.alpha * (e2 + (1.0 - self.alpha) * (d - e1_prev).powi(2));
             r = self.alpha * r + (1.0 - self.alpha) * e1 / e2.sqrt().max(1e-300);
             c_prev = j;
-            adam.step(&mut theta, &grad);
+            if self.scaled_steps {
+                scales.fill(1.0);
+                policy.parameter_scales(&mut scales);
+                adam.step_scaled(&mut theta, &grad, &scales);
+            } else {
+                adam.step(&mut theta, &grad);
+            }
             policy.set_parameters(&theta)?;
             report.costs.push((j, spread));
             observer.progress(&Progress {

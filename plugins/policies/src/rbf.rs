@@ -443,6 +443,17 @@ impl Policy for RbfPolicy {
         Ok(())
     }
 
+    /// Centres scale with their dimension's lengthscale (a centre step is then a
+    /// fraction of the basis function's width); log-lengthscales and weights keep 1.
+    fn parameter_scales(&self, scales: &mut [f64]) {
+        if let Some(p) = &self.learned {
+            let (nl, d) = (p.log_lengthscales.len(), p.dim());
+            for (k, s) in scales[nl..nl + p.centres.len()].iter_mut().enumerate() {
+                *s = p.log_lengthscales[k % d].exp();
+            }
+        }
+    }
+
     fn new_tape(&self, particles: usize) -> Result<Tape> {
         let p = self.params()?;
         let (b, d, nu) = (self.basis, p.dim(), p.bounds.len());

@@ -95,3 +95,25 @@ fn time_varying_linear_conforms() {
     };
     check_policy(&mut policy, &states(), 1, 0);
 }
+
+#[test]
+fn rbf_policy_scales_centres_by_their_lengthscale() {
+    let mut policy = RbfPolicy {
+        basis: 3,
+        learned: None,
+    };
+    policy
+        .initialize(&cartpole(), &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap();
+    let mut theta = policy.parameters();
+    let log_l = [0.0, -1.0, 0.5, 2.0, -2.0];
+    theta[..5].copy_from_slice(&log_l);
+    policy.set_parameters(&theta).unwrap();
+    let mut scales = vec![1.0; theta.len()];
+    policy.parameter_scales(&mut scales);
+    // Layout: 5 log-lengthscales, 3 × 5 centres, 3 weights.
+    assert!(scales[..5].iter().chain(&scales[20..]).all(|s| *s == 1.0));
+    for (k, s) in scales[5..20].iter().enumerate() {
+        assert!((s - f64::exp(log_l[k % 5])).abs() < 1e-15, "centre {k}: {s}");
+    }
+}
