@@ -262,6 +262,11 @@ fn a_short_eb_mc_pilco_run_pretrains_and_resumes_before_the_pretraining() {
         .collect();
     assert_eq!(details["pretrain_points"], 4.0 * 60.0, "{details:?}");
     assert!(details["pretrain_input_rmse"] < 1.0, "{details:?}");
+    // The config replans on the refitted model before pretraining.
+    assert!(
+        details["replan_cost"].is_finite() && details["replan_iterations"] >= 1.0,
+        "{details:?}"
+    );
     assert!(trial["optimize_seconds"].as_f64().unwrap() >= details["pretrain_seconds"]);
     for name in ["trial_002/rollout.json", "trial_002/policy.json"] {
         assert_eq!(

@@ -45,6 +45,14 @@ pub struct PretrainPolicy {
     /// shows how the controller's feedback corrects deviations from its nominal path
     /// (DART-style noise injection). 0 (default, the paper): no noise.
     pub input_noise_std: f64,
+    /// Plan once more with the trajectory optimiser on the model refitted to all data
+    /// (zero-control start, as every iLQR plan after the first) and pretrain on that
+    /// plan instead of the last exploration plan. The last plan was made before its
+    /// own trial's data existed; when that trial failed on the plant, the refitted
+    /// model predicts the failure and a policy copied from the plan inherits it. No
+    /// trial is run for this plan. false (default): the last exploration plan, as
+    /// the paper describes.
+    pub replan: bool,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
 }
@@ -56,6 +64,7 @@ impl Default for PretrainPolicy {
             trajectories: 10,
             sample: true,
             input_noise_std: 0.0,
+            replan: false,
             bayesian: BayesianPretrain::default(),
         }
     }
@@ -156,8 +165,30 @@ impl Stage for PretrainPolicy {
         let fit_seconds = start.elapsed().as_secs_f64();
 
         let start = Instant::now();
-        let controller = TimeVaryingLinear::from_plan(plan, &ctx.spec.input_bounds, optimizer.squashes())?;
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
+        let mut details = Vec::new();
+        let replanned;
+        let plan = if self.replan {
+            let cost = ctx.cost.ok_or_else(|| {
+                Error::invalid("PretrainPolicy", "replan = true needs [cost] in the config")
+            })?;
+            replanned = optimizer.optimize(&*model, cost, &x_mean, plan.steps(), None, ctx.observer)?;
+            ctx.observer.message(&format!(
+                "replanned on the refitted model: cost {:.3} in {} iterations ({})",
+                replanned.cost(),
+                replanned.cost_history.len().saturating_sub(1),
+                replanned.stop
+            ));
+            details.push(("replan_cost".to_string(), replanned.cost()));
+            details.push((
+                "replan_iterations".to_string(),
+                replanned.cost_history.len().saturating_sub(1) as f64,
+            ));
+            &replanned
+        } else {
+            plan
+        };
+        let controller = TimeVaryingLinear::from_plan(plan, &ctx.spec.input_bounds, optimizer.squashes())?;
         let demos = simulate_on_model(
             &*model,
             &controller,
@@ -183,13 +214,16 @@ impl Stage for PretrainPolicy {
         Ok(Preparation {
             fit_seconds,
             optimize_seconds: start.elapsed().as_secs_f64(),
-            details: vec![
+            details: [
                 ("pretrain_points".into(), report.points as f64),
                 ("pretrain_input_rmse".into(), report.input_rmse),
                 ("pretrain_objective".into(), report.objective),
                 ("pretrain_iterations".into(), report.iterations as f64),
                 ("pretrain_seconds".into(), report.seconds),
-            ],
+            ]
+            .into_iter()
+            .chain(details)
+            .collect(),
         })
     }
 
