@@ -13,6 +13,7 @@ use serde::Serialize;
 use super::discover::RunRecord;
 use super::percentile::Distribution;
 use crate::fsutil::write_atomic;
+use crate::runner::TrialSummary;
 
 /// How the percentiles are computed, recorded in `summary.json`.
 pub const PERCENTILE_METHOD: &str =
@@ -70,6 +71,12 @@ pub struct TrialStats {
     pub success_rate: f64,
     /// The trial's reporting cost (summed over its time steps) over the seeds.
     pub cost: Distribution,
+    /// Policy-optimisation steps over the seeds (MC-PILCO trials; `None` for trials
+    /// that report none).
+    pub optimization_steps: Option<Distribution>,
+    /// The policy's particle cost on the model before its optimisation (MC-PILCO
+    /// trials): how good a start pretraining gave.
+    pub initial_particle_cost: Option<Distribution>,
 }
 
 /// Time to solve: wall-clock seconds over the trials up to and including the first
@@ -101,6 +108,8 @@ pub struct RunStats {
     pub seconds_to_solve: Option<f64>,
     /// Seconds over all its trials.
     pub seconds: f64,
+    /// Policy-optimisation steps summed over its trials (0 without MC-PILCO trials).
+    pub optimization_steps: f64,
 }
 
 impl RunStats {
@@ -115,8 +124,23 @@ impl RunStats {
             first_success: first.map(|k| run.trials[k].trial),
             seconds_to_solve: first.map(|k| run.trials[..=k].iter().map(|t| t.seconds).sum()),
             seconds: run.trials.iter().map(|t| t.seconds).sum(),
+            optimization_steps: run
+                .trials
+                .iter()
+                .filter_map(|t| detail(t, OPTIMIZATION_STEPS))
+                .sum(),
         }
     }
+}
+
+/// The detail key MC-PILCO trials book their optimisation steps under.
+const OPTIMIZATION_STEPS: &str = "optimization_steps";
+/// The detail key of the policy's particle cost before optimisation.
+const INITIAL_PARTICLE_COST: &str = "initial_particle_cost";
+
+/// A stage-specific number of a trial, if it reported it.
+fn detail(trial: &TrialSummary, key: &str) -> Option<f64> {
+    trial.details.iter().find(|(k, _)| k == key).map(|(_, v)| *v)
 }
 
 /// The statistics of every method.
@@ -143,12 +167,21 @@ fn summarize(method: &str, runs: &[RunRecord]) -> MethodSummary {
         .filter_map(|t| {
             let costs: Vec<f64> = complete.iter().map(|r| r.trials[t].cost).collect();
             let successes = complete.iter().filter(|r| r.trials[t].success).count();
+            let over_seeds = |key: &str| {
+                let values: Vec<f64> = complete
+                    .iter()
+                    .filter_map(|r| detail(&r.trials[t], key))
+                    .collect();
+                Distribution::of(&values)
+            };
             Some(TrialStats {
                 trial: t,
                 stage: complete.first()?.trials[t].stage.clone(),
                 successes,
                 success_rate: successes as f64 / complete.len() as f64,
                 cost: Distribution::of(&costs)?,
+                optimization_steps: over_seeds(OPTIMIZATION_STEPS),
+                initial_particle_cost: over_seeds(INITIAL_PARTICLE_COST),
             })
         })
         .collect();
@@ -184,4 +217,81 @@ pub fn write(agg: &Aggregate, out: &Path) -> Result<String> {
     let md = super::markdown::render(agg);
     write_atomic(&out.join("summary.md"), md.as_bytes())?;
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(trial: usize, stage: &str, cost: f64, details: &[(&str, f64)]) -> TrialSummary {
+        TrialSummary {
+            trial,
+            stage: stage.into(),
+            cost,
+            success: cost < 20.0,
+            seconds: 1.0,
+            fit_seconds: 0.0,
+            optimize_seconds: 1.0,
+            rollout_seconds: 0.0,
+            details: details.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+        }
+    }
+
+    /// Optimisation steps and initial particle costs are summarised per trial over
+    /// the seeds that report them, and steps summed per run; trials without them
+    /// (exploration) have none, and incomplete runs do not count.
+    #[test]
+    fn optimisation_steps_are_summarised_per_trial_and_run() {
+        let run = |seed: u64, steps: f64, initial: f64| {
+            RunRecord::from_trials(
+                seed,
+                vec![
+                    trial(0, "IlqrExploration", 50.0, &[("plan_cost", 5.0)]),
+                    trial(
+                        1,
+                        "McPilcoTrials",
+                        15.0,
+                        &[(OPTIMIZATION_STEPS, steps), (INITIAL_PARTICLE_COST, initial)],
+                    ),
+                    trial(2, "McPilcoTrials", 15.0, &[(OPTIMIZATION_STEPS, 604.0)]),
+                ],
+                3,
+            )
+        };
+        let mut incomplete = run(4, 1.0, 1.0);
+        incomplete.trials.truncate(2);
+        let methods = BTreeMap::from([(
+            "m".to_string(),
+            vec![
+                run(1, 600.0, 8.0),
+                run(2, 1000.0, 40.0),
+                run(3, 800.0, 9.0),
+                incomplete,
+            ],
+        )]);
+        let m = &aggregate(&methods).methods[0];
+        assert_eq!(m.seeds, vec![1, 2, 3]);
+        assert_eq!(m.per_trial[0].optimization_steps, None);
+        let steps = m.per_trial[1].optimization_steps.as_ref().unwrap();
+        assert_eq!(
+            (steps.n, steps.median, steps.min, steps.max),
+            (3, 800.0, 600.0, 1000.0)
+        );
+        // numpy.percentile([600, 800, 1000], 5) = 620.
+        assert!((steps.p5 - 620.0).abs() < 1e-9, "{steps:?}");
+        assert_eq!(m.per_trial[1].initial_particle_cost.as_ref().unwrap().median, 9.0);
+        assert_eq!(m.per_trial[2].initial_particle_cost, None);
+        let totals: Vec<f64> = m.runs.iter().map(|r| r.optimization_steps).collect();
+        assert_eq!(totals, vec![1204.0, 1604.0, 1404.0]);
+        let md = crate::stats::markdown::render(&aggregate(&methods));
+        assert!(
+            md.contains("| 1 | McPilcoTrials | 3/3 | 15.000 | 15.000 | 15.000 | 800 | 620–980 | 9.00 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| 0 | IlqrExploration | 0/3 | 50.000 | 50.000 | 50.000 | – | – | – |"),
+            "{md}"
+        );
+        assert!(md.contains("| 1 | 1404 |"), "{md}");
+    }
 }

@@ -37,6 +37,19 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
+    /// A record of finished trials (tests of the statistics).
+    #[cfg(test)]
+    pub(crate) fn from_trials(seed: u64, trials: Vec<TrialSummary>, expected_trials: usize) -> RunRecord {
+        RunRecord {
+            method: "test".into(),
+            dir: PathBuf::from(format!("seed{seed}")),
+            seed,
+            trials,
+            expected_trials,
+            config: serde_json::Value::Null,
+        }
+    }
+
     /// Whether every trial of the config has finished.
     pub fn is_complete(&self) -> bool {
         self.trials.len() >= self.expected_trials

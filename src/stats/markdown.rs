@@ -19,16 +19,17 @@ pub fn render(agg: &Aggregate) -> String {
     let _ = writeln!(md, "## Time to solve\n");
     let _ = writeln!(
         md,
-        "| method | runs | solved | median s | p5 s | p95 s | min s | max s | median first successful trial |"
+        "| method | runs | solved | median s | p5 s | p95 s | min s | max s | median first successful trial | median opt. steps per run |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for m in &agg.methods {
         let t = &m.time_to_solve;
         let s =
             |f: fn(&Distribution) -> f64| t.seconds.as_ref().map_or("–".into(), |d| format!("{:.1}", f(d)));
+        let steps: Vec<f64> = m.runs.iter().map(|r| r.optimization_steps).collect();
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.method,
             t.runs,
             t.solved,
@@ -38,6 +39,7 @@ pub fn render(agg: &Aggregate) -> String {
             s(|d| d.min),
             s(|d| d.max),
             t.trial.as_ref().map_or("–".into(), |d| format!("{}", d.median)),
+            Distribution::of(&steps).map_or("–".into(), |d| format!("{:.0}", d.median)),
         );
     }
     for m in &agg.methods {
@@ -66,14 +68,26 @@ pub fn render(agg: &Aggregate) -> String {
         }
         let _ = writeln!(
             md,
-            "\n| trial | stage | success rate | median cost | p5 cost | p95 cost |"
+            "\n| trial | stage | success rate | median cost | p5 cost | p95 cost | median opt. steps | p5–p95 opt. steps | median initial particle cost |"
         );
-        let _ = writeln!(md, "|---:|---|---:|---:|---:|---:|");
+        let _ = writeln!(md, "|---:|---|---:|---:|---:|---:|---:|---:|---:|");
         for t in &m.per_trial {
+            let steps = t.optimization_steps.as_ref();
             let _ = writeln!(
                 md,
-                "| {} | {} | {}/{} | {:.3} | {:.3} | {:.3} |",
-                t.trial, t.stage, t.successes, t.cost.n, t.cost.median, t.cost.p5, t.cost.p95
+                "| {} | {} | {}/{} | {:.3} | {:.3} | {:.3} | {} | {} | {} |",
+                t.trial,
+                t.stage,
+                t.successes,
+                t.cost.n,
+                t.cost.median,
+                t.cost.p5,
+                t.cost.p95,
+                steps.map_or("–".into(), |d| format!("{:.0}", d.median)),
+                steps.map_or("–".into(), |d| format!("{:.0}–{:.0}", d.p5, d.p95)),
+                t.initial_particle_cost
+                    .as_ref()
+                    .map_or("–".into(), |d| format!("{:.2}", d.median)),
             );
         }
     }
