@@ -7,13 +7,18 @@
 //! The folder on disk is the state: a seed whose folder holds every trial's
 //! `state.json` is skipped, a partial one is continued with `--resume`, so a killed
 //! `repeat` started again loses no finished trial.
+//!
+//! Each seed reads its config when it starts, so `repeat` keeps every config's
+//! text from its own start and refuses to start a seed once the file has changed:
+//! a config edited during a long repeat would otherwise mix two methods under one
+//! name.
 
 use std::collections::VecDeque;
 use std::fs::OpenOptions;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::{Mutex, mpsc};
+use std::sync::{Arc, Mutex, mpsc};
 
 use anyhow::{Context, Result, bail};
 
@@ -43,6 +48,8 @@ pub struct RepeatOptions {
 #[derive(Debug, Clone)]
 struct Job {
     config: PathBuf,
+    /// The config's text when `repeat` started.
+    config_text: Arc<String>,
     stem: String,
     seed: u64,
     dir: PathBuf,
@@ -61,6 +68,23 @@ fn complete_trials(dir: &Path, total: usize) -> usize {
     (0..total)
         .take_while(|t| dir.join(format!("trial_{t:03}/state.json")).is_file())
         .count()
+}
+
+fn read_config(config: &Path) -> Result<String> {
+    std::fs::read_to_string(config).with_context(|| format!("{}: cannot read the config", config.display()))
+}
+
+/// Fails if `config` no longer holds `text` (the text `repeat` started with).
+fn check_unchanged(config: &Path, text: &str) -> Result<()> {
+    if read_config(config)? != text {
+        bail!(
+            "{} changed after this repeat started; the seeds still to run would use another \
+             config than the finished ones. Restore it, or run the new config with another --out \
+             (or under another file name)",
+            config.display()
+        );
+    }
+    Ok(())
 }
 
 /// The file stem of `config` (the method's name).
@@ -89,6 +113,7 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
     for config in &opts.configs {
         // Every config is checked before any work starts.
         let cfg = ExperimentConfig::load(config)?;
+        let config_text = Arc::new(read_config(config)?);
         let total: usize = cfg.stages.iter().map(|s| s.trials()).sum();
         let stem = config_stem(config)?;
         if stems.contains(&stem) {
@@ -103,6 +128,7 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
             let done = complete_trials(&dir, total);
             let job = Job {
                 config: config.clone(),
+                config_text: config_text.clone(),
                 stem: stem.clone(),
                 seed,
                 dir,
@@ -206,6 +232,7 @@ fn next_job(queue: &Mutex<VecDeque<Job>>) -> Option<Job> {
 /// Runs one seed as `ebpilco run`, its output appended to `log.txt` in its folder.
 fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
     let attempt = || -> Result<Outcome> {
+        check_unchanged(&job.config, &job.config_text)?;
         std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
         let log_path = job.dir.join("log.txt");
         let mut log = OpenOptions::new()
@@ -259,5 +286,29 @@ fn seed_line(job: &Job, note: &str) -> String {
             .to_string()
         }
         Err(e) => format!("{:<24} {:>6} cannot read the run: {e:#}", job.stem, job.seed),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A config edited after `repeat` read it is named; the unchanged one passes.
+    #[test]
+    fn a_config_changed_during_a_repeat_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("method.toml");
+        std::fs::write(&path, "seed = 1\n").unwrap();
+        let text = read_config(&path).unwrap();
+        check_unchanged(&path, &text).unwrap();
+        std::fs::write(&path, "seed = 2\n").unwrap();
+        let err = format!("{:#}", check_unchanged(&path, &text).unwrap_err());
+        assert!(
+            err.contains("method.toml changed after this repeat started"),
+            "{err}"
+        );
+        std::fs::remove_file(&path).unwrap();
+        let err = format!("{:#}", check_unchanged(&path, &text).unwrap_err());
+        assert!(err.contains("method.toml: cannot read the config"), "{err}");
     }
 }
