@@ -250,6 +250,7 @@ fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
         if job.resume {
             cmd.arg("--resume");
         }
+        stop_with_parent(&mut cmd);
         writeln!(log, "$ {cmd:?} (RAYON_NUM_THREADS={threads})")
             .with_context(|| format!("writing {}", log_path.display()))?;
         let status = cmd
@@ -267,6 +268,34 @@ fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
     };
     attempt().unwrap_or_else(|e| Outcome::Failed(format!("{e:#}")))
 }
+
+/// Makes the child run stop (SIGTERM) when `repeat` dies, however it dies: killed by
+/// hand or by `timeout`, a run left behind would keep writing into its seed folder
+/// while a restarted `repeat` resumes the same seed there. Its finished trials are
+/// on disk already; the trial in progress is lost either way.
+#[cfg(target_os = "linux")]
+fn stop_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt as _;
+    // SAFETY: only async-signal-safe calls (prctl, getppid) run between fork and exec.
+    let parent = unsafe { libc::getpid() };
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // `repeat` may have died before the prctl took effect.
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("repeat exited"));
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Elsewhere a child outlives a killed `repeat` (its finished trials are safe; stop
+/// it by hand before restarting the seed).
+#[cfg(not(target_os = "linux"))]
+fn stop_with_parent(_cmd: &mut Command) {}
 
 /// `method seed final-cost success first-success seconds` from the seed's summary.
 fn seed_line(job: &Job, note: &str) -> String {

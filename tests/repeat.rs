@@ -389,3 +389,64 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
         assert!(err.contains(&expected), "{args:?}: {err}");
     }
 }
+
+/// Pids of the `ebpilco run` processes whose command line names a path under `dir`.
+#[cfg(target_os = "linux")]
+fn runs_writing_into(dir: &Path) -> Vec<u32> {
+    let needle = s(dir);
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|entry| {
+            let entry = entry.ok()?;
+            let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
+            let args: Vec<String> = cmdline
+                .split(|b| *b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            (args.iter().any(|a| a == "run") && args.iter().any(|a| a.contains(needle))).then_some(pid)
+        })
+        .collect()
+}
+
+/// A `repeat` that is killed takes its running seed with it (the kernel signals
+/// the child when its parent dies), so no run keeps writing into a folder that a
+/// restarted `repeat` would resume.
+#[cfg(target_os = "linux")]
+#[test]
+fn killing_repeat_stops_its_runs() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    // Full MC-PILCO: its first policy optimisation runs for minutes.
+    let mut repeat = Command::new(env!("CARGO_BIN_EXE_ebpilco"))
+        .args([
+            "repeat",
+            "models/cartpole/mc-pilco.toml",
+            "--seeds",
+            "1..=1",
+            "--out",
+            s(&out),
+        ])
+        .current_dir(ROOT)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let wait_until = |what: &str, done: &dyn Fn() -> bool| {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !done() {
+            assert!(Instant::now() < deadline, "{what}: {:?}", runs_writing_into(&out));
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    wait_until("the seed's run never started", &|| {
+        !runs_writing_into(&out).is_empty()
+    });
+    repeat.kill().unwrap();
+    repeat.wait().unwrap();
+    wait_until("the run outlived its repeat", &|| {
+        runs_writing_into(&out).is_empty()
+    });
+}
