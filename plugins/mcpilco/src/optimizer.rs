@@ -51,6 +51,19 @@ pub struct McPilco {
     /// `lr` throw the policy out of its basin.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub scaled_steps: bool,
+    /// Divergence guard: when the last step's particle cost exceeds `revert_ratio`
+    /// times the lowest one of the optimisation, end with the parameters of that
+    /// lowest cost instead of the last ones. 0 (default, the reference): always the
+    /// last parameters. A pretrained policy's sharp basis can drift out of its basin
+    /// over thousands of steps (EB seed 6, second MC-PILCO trial: 7.9 → 40.1 in 3619
+    /// steps, plant cost 53) while a converged optimisation ends within noise of its
+    /// best, so a ratio such as 1.2 only acts on a divergence.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub revert_ratio: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for McPilco {
@@ -69,6 +82,7 @@ impl Default for McPilco {
             min_step: 200,
             blocks: 1,
             scaled_steps: false,
+            revert_ratio: 0.0,
         }
     }
 }
@@ -84,6 +98,9 @@ pub struct OptimizationReport {
     pub stop: String,
     /// Times the policy was re-initialised after NaN costs.
     pub reinitializations: usize,
+    /// The step whose parameters the divergence guard ([`McPilco::revert_ratio`])
+    /// restored, if it acted.
+    pub reverted_to_step: Option<usize>,
 }
 
 /// Retries of a NaN cost with fresh noise before the policy is re-initialised.
@@ -102,13 +119,14 @@ impl McPilco {
             && self.alpha < 1.0
             && self.threshold > 0.0
             && self.window > 0
-            && self.blocks > 0;
+            && self.blocks > 0
+            && (self.revert_ratio == 0.0 || self.revert_ratio >= 1.0);
         if ok {
             Ok(())
         } else {
             Err(Error::invalid(
                 "McPilco",
-                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1",
+                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1, revert_ratio 0 or ≥ 1",
             ))
         }
     }
@@ -212,6 +230,10 @@ impl McPilco {
         let (mut lr, mut p, mut thr, mut min_step, mut adam) = restart(self);
         let (mut e1, mut e2, mut r) = (0.0f64, 0.0f64, 0.0f64);
         let mut r_hist: Vec<f64> = Vec::with_capacity(budget);
+        // The divergence guard's best step: its cost, index and parameters (the
+        // parameters the cost was evaluated at, before that step's update).
+        let mut best = (f64::INFINITY, 0usize);
+        let mut best_theta = theta.clone();
         let mut k = 0;
         while k < budget {
             let Some((j, spread)) = Self::finite_value_and_gradient(
@@ -236,6 +258,7 @@ impl McPilco {
                 r = 0.0;
                 r_hist.clear();
                 report.costs.clear();
+                best = (f64::INFINITY, 0);
                 k = 0;
                 if report.reinitializations > NAN_RETRIES {
                     return Err(Error::Numerical {
@@ -251,6 +274,10 @@ impl McPilco {
             e2 = self.alpha * (e2 + (1.0 - self.alpha) * (d - e1_prev).powi(2));
             r = self.alpha * r + (1.0 - self.alpha) * e1 / e2.sqrt().max(1e-300);
             c_prev = j;
+            if j < best.0 {
+                best = (j, k);
+                best_theta.copy_from_slice(&theta);
+            }
             if self.scaled_steps {
                 scales.fill(1.0);
                 policy.parameter_scales(&mut scales);
@@ -284,6 +311,7 @@ impl McPilco {
                 } else {
                     report.steps = k + 1;
                     report.stop = format!("converged (monitoring signal) after {} steps", k + 1);
+                    self.guard(policy, &best_theta, best, &mut report)?;
                     return Ok(report);
                 }
             }
@@ -291,6 +319,26 @@ impl McPilco {
         }
         report.steps = budget;
         report.stop = format!("step budget {budget} reached");
+        self.guard(policy, &best_theta, best, &mut report)?;
         Ok(report)
+    }
+
+    /// The divergence guard: restores the best step's parameters when the last
+    /// step's cost exceeds `revert_ratio` times the best one.
+    fn guard(
+        &self,
+        policy: &mut dyn Policy,
+        best_theta: &[f64],
+        (best_j, best_k): (f64, usize),
+        report: &mut OptimizationReport,
+    ) -> Result<()> {
+        let last_j = report.costs.last().map_or(f64::NAN, |c| c.0);
+        if self.revert_ratio > 0.0 && last_j > self.revert_ratio * best_j {
+            policy.set_parameters(best_theta)?;
+            report.reverted_to_step = Some(best_k);
+            report.stop +=
+                &format!("; reverted to step {best_k} (particle cost {best_j:.3}, last {last_j:.3})");
+        }
+        Ok(())
     }
 }

@@ -109,13 +109,26 @@ impl Stage for McPilcoTrials {
             fit_seconds,
             optimize_seconds,
             rollout_seconds: start.elapsed().as_secs_f64(),
-            details: vec![
+            details: [
                 ("optimization_steps".into(), report.steps as f64),
                 ("initial_particle_cost".into(), first_j),
                 ("final_particle_cost".into(), last_j),
                 ("final_particle_cost_std".into(), last_std),
                 ("reinitializations".into(), report.reinitializations as f64),
-            ],
+            ]
+            .into_iter()
+            .chain(report.reverted_to_step.map(|k| {
+                (
+                    "reverted_to_step_cost".to_string(),
+                    report.costs.get(k).map_or(f64::NAN, |c| c.0),
+                )
+            }))
+            .chain(
+                report
+                    .reverted_to_step
+                    .map(|k| ("reverted_to_step".to_string(), k as f64)),
+            )
+            .collect(),
         })
     }
 

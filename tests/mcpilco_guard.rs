@@ -1,0 +1,169 @@
+//! MC-PILCO's divergence guard (`revert_ratio`): an optimisation that drives the
+//! particle cost up ends with the parameters of its best step when the guard is on,
+//! and with its last parameters (the reference) when it is off.
+
+use ebpilco::api::observer::Silent;
+use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
+use ebpilco::gp::SpeedIntegrationGp;
+use ebpilco::mcpilco::McPilco;
+use ebpilco::plants::CartPoleOde;
+use ebpilco::policies::RbfPolicy;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// A cost whose reverse pass points uphill: Adam then climbs the particle cost,
+/// the divergence the guard is for.
+#[derive(Debug, Serialize, Deserialize)]
+struct UphillCost {
+    inner: Box<dyn Cost>,
+}
+
+#[typetag::serde]
+impl Cost for UphillCost {
+    fn check(&self, spec: &SystemSpec) -> Result<()> {
+        self.inner.check(spec)
+    }
+    fn value(&self, x: &[f64], u: &[f64]) -> f64 {
+        self.inner.value(x, u)
+    }
+    fn batch_backward(&self, x: &[f64], u: &[f64], d_c: &[f64], d_x: &mut [f64], d_u: &mut [f64]) {
+        let (mut gx, mut gu) = (vec![0.0; d_x.len()], vec![0.0; d_u.len()]);
+        self.inner.batch_backward(x, u, d_c, &mut gx, &mut gu);
+        d_x.iter_mut().zip(&gx).for_each(|(d, g)| *d -= g);
+        d_u.iter_mut().zip(&gu).for_each(|(d, g)| *d -= g);
+    }
+    fn expand(&self, x: &[f64], u: &[f64]) -> CostExpansion {
+        self.inner.expand(x, u)
+    }
+    fn clone_cost(&self) -> Box<dyn Cost> {
+        Box::new(UphillCost {
+            inner: self.inner.clone_cost(),
+        })
+    }
+}
+
+#[test]
+fn the_divergence_guard_restores_the_best_step() {
+    let mut plant = CartPoleOde::default();
+    let spec = Plant::spec(&plant);
+    let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
+    let mut model = SpeedIntegrationGp::default();
+    model.fit(&spec, &data, &mut Silent).unwrap();
+    let mut initial = RbfPolicy {
+        basis: 20,
+        learned: None,
+    };
+    initial
+        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap();
+    let cost = UphillCost {
+        inner: serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap(),
+    };
+    let run = |revert_ratio: f64| {
+        let settings = McPilco {
+            particles: 20,
+            lr: 0.05,
+            lr_min: 0.05,
+            first_steps: 150,
+            dropout: 0.0,
+            revert_ratio,
+            ..McPilco::default()
+        };
+        let mut policy = initial.clone();
+        let report = settings
+            .optimize(
+                &mut policy,
+                &model,
+                &cost,
+                &spec,
+                &[0.0; 4],
+                1e-4,
+                30,
+                true,
+                &mut ChaCha8Rng::seed_from_u64(11),
+                &mut Silent,
+            )
+            .unwrap();
+        (policy, report)
+    };
+
+    let (last, off) = run(0.0);
+    let (first_j, last_j) = (off.costs[0].0, off.costs.last().unwrap().0);
+    let best_j = off.costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    assert!(
+        last_j > 1.2 * best_j,
+        "the climb must be a divergence: {first_j} → {last_j}, best {best_j}"
+    );
+    assert_eq!(off.reverted_to_step, None);
+    assert_ne!(last.parameters(), initial.parameters());
+
+    // Same seed, same steps: the guard only changes which parameters are kept.
+    let (guarded, on) = run(1.2);
+    assert_eq!(on.costs, off.costs);
+    let k = on.reverted_to_step.expect("the guard must act");
+    assert_eq!(on.costs[k].0, best_j);
+    assert!(on.stop.contains(&format!("reverted to step {k}")), "{}", on.stop);
+    // Step k's cost was evaluated at the parameters before its update: replaying
+    // the first k updates of the unguarded run must give them back.
+    let (replayed, _) = {
+        let settings = McPilco {
+            particles: 20,
+            lr: 0.05,
+            lr_min: 0.05,
+            first_steps: k,
+            dropout: 0.0,
+            ..McPilco::default()
+        };
+        let mut policy = initial.clone();
+        let report = settings
+            .optimize(
+                &mut policy,
+                &model,
+                &cost,
+                &spec,
+                &[0.0; 4],
+                1e-4,
+                30,
+                true,
+                &mut ChaCha8Rng::seed_from_u64(11),
+                &mut Silent,
+            )
+            .unwrap();
+        (policy, report)
+    };
+    assert_eq!(guarded.parameters(), replayed.parameters());
+
+    // A converged optimisation (the cost going down) keeps its last parameters.
+    let descent: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap();
+    let settings = McPilco {
+        particles: 20,
+        lr: 0.01,
+        lr_min: 0.01,
+        first_steps: 60,
+        dropout: 0.0,
+        revert_ratio: 1.2,
+        ..McPilco::default()
+    };
+    let mut policy = initial.clone();
+    let report = settings
+        .optimize(
+            &mut policy,
+            &model,
+            descent.as_ref(),
+            &spec,
+            &[0.0; 4],
+            1e-4,
+            30,
+            true,
+            &mut ChaCha8Rng::seed_from_u64(11),
+            &mut Silent,
+        )
+        .unwrap();
+    assert!(
+        report.costs.last().unwrap().0 < report.costs[0].0,
+        "{:?}",
+        report.costs
+    );
+    assert_eq!(report.reverted_to_step, None);
+}
