@@ -5,7 +5,7 @@
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
 use ebpilco::gp::SpeedIntegrationGp;
-use ebpilco::mcpilco::McPilco;
+use ebpilco::mcpilco::{McPilco, OptimizationReport};
 use ebpilco::plants::CartPoleOde;
 use ebpilco::policies::RbfPolicy;
 use rand::SeedableRng;
@@ -43,6 +43,45 @@ impl Cost for UphillCost {
     }
 }
 
+/// Runs `settings` on a copy of `initial` (seed 11, 30 steps from the origin).
+fn optimize(
+    settings: &McPilco,
+    initial: &RbfPolicy,
+    model: &dyn DynamicsModel,
+    cost: &dyn Cost,
+    spec: &SystemSpec,
+) -> (RbfPolicy, OptimizationReport) {
+    let mut policy = initial.clone();
+    let report = settings
+        .optimize(
+            &mut policy,
+            model,
+            cost,
+            spec,
+            &[0.0; 4],
+            1e-4,
+            30,
+            true,
+            &mut ChaCha8Rng::seed_from_u64(11),
+            &mut Silent,
+        )
+        .unwrap();
+    (policy, report)
+}
+
+/// Constant-learning-rate settings (one schedule stage) without dropout.
+fn settings(lr: f64, steps: usize, revert_ratio: f64) -> McPilco {
+    McPilco {
+        particles: 20,
+        lr,
+        lr_min: lr,
+        first_steps: steps,
+        dropout: 0.0,
+        revert_ratio,
+        ..McPilco::default()
+    }
+}
+
 #[test]
 fn the_divergence_guard_restores_the_best_step() {
     let mut plant = CartPoleOde::default();
@@ -57,38 +96,10 @@ fn the_divergence_guard_restores_the_best_step() {
     initial
         .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
         .unwrap();
-    let cost = UphillCost {
-        inner: serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap(),
-    };
-    let run = |revert_ratio: f64| {
-        let settings = McPilco {
-            particles: 20,
-            lr: 0.05,
-            lr_min: 0.05,
-            first_steps: 150,
-            dropout: 0.0,
-            revert_ratio,
-            ..McPilco::default()
-        };
-        let mut policy = initial.clone();
-        let report = settings
-            .optimize(
-                &mut policy,
-                &model,
-                &cost,
-                &spec,
-                &[0.0; 4],
-                1e-4,
-                30,
-                true,
-                &mut ChaCha8Rng::seed_from_u64(11),
-                &mut Silent,
-            )
-            .unwrap();
-        (policy, report)
-    };
+    let saturating = || -> Box<dyn Cost> { serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap() };
+    let uphill = UphillCost { inner: saturating() };
 
-    let (last, off) = run(0.0);
+    let (last, off) = optimize(&settings(0.05, 150, 0.0), &initial, &model, &uphill, &spec);
     let (first_j, last_j) = (off.costs[0].0, off.costs.last().unwrap().0);
     let best_j = off.costs.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
     assert!(
@@ -99,71 +110,28 @@ fn the_divergence_guard_restores_the_best_step() {
     assert_ne!(last.parameters(), initial.parameters());
 
     // Same seed, same steps: the guard only changes which parameters are kept.
-    let (guarded, on) = run(1.2);
+    let (guarded, on) = optimize(&settings(0.05, 150, 1.2), &initial, &model, &uphill, &spec);
     assert_eq!(on.costs, off.costs);
     let k = on.reverted_to_step.expect("the guard must act");
     assert_eq!(on.costs[k].0, best_j);
     assert!(on.stop.contains(&format!("reverted to step {k}")), "{}", on.stop);
     // Step k's cost was evaluated at the parameters before its update: replaying
     // the first k updates of the unguarded run must give them back.
-    let (replayed, _) = {
-        let settings = McPilco {
-            particles: 20,
-            lr: 0.05,
-            lr_min: 0.05,
-            first_steps: k,
-            dropout: 0.0,
-            ..McPilco::default()
-        };
-        let mut policy = initial.clone();
-        let report = settings
-            .optimize(
-                &mut policy,
-                &model,
-                &cost,
-                &spec,
-                &[0.0; 4],
-                1e-4,
-                30,
-                true,
-                &mut ChaCha8Rng::seed_from_u64(11),
-                &mut Silent,
-            )
-            .unwrap();
-        (policy, report)
-    };
+    let (replayed, _) = optimize(&settings(0.05, k, 0.0), &initial, &model, &uphill, &spec);
     assert_eq!(guarded.parameters(), replayed.parameters());
 
     // A converged optimisation (the cost going down) keeps its last parameters.
-    let descent: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap();
-    let settings = McPilco {
-        particles: 20,
-        lr: 0.01,
-        lr_min: 0.01,
-        first_steps: 60,
-        dropout: 0.0,
-        revert_ratio: 1.2,
-        ..McPilco::default()
-    };
-    let mut policy = initial.clone();
-    let report = settings
-        .optimize(
-            &mut policy,
-            &model,
-            descent.as_ref(),
-            &spec,
-            &[0.0; 4],
-            1e-4,
-            30,
-            true,
-            &mut ChaCha8Rng::seed_from_u64(11),
-            &mut Silent,
-        )
-        .unwrap();
-    assert!(
-        report.costs.last().unwrap().0 < report.costs[0].0,
-        "{:?}",
-        report.costs
+    let (_, descent) = optimize(
+        &settings(0.01, 60, 1.2),
+        &initial,
+        &model,
+        saturating().as_ref(),
+        &spec,
     );
-    assert_eq!(report.reverted_to_step, None);
+    assert!(
+        descent.costs.last().unwrap().0 < descent.costs[0].0,
+        "{:?}",
+        descent.costs
+    );
+    assert_eq!(descent.reverted_to_step, None);
 }
