@@ -600,7 +600,7 @@ fn plan(config: &Path, out: &Path) -> Result<()> {
     let success = cfg.success.evaluate(&plan.states, spec.dt);
     println!(
         "{} iterations ({}), {seconds:.3} s; nominal trajectory {} the success criterion",
-        plan.cost_history.len().saturating_sub(1),
+        plan.iterations(),
         plan.stop,
         if success { "meets" } else { "does not meet" }
     );

@@ -175,10 +175,7 @@ impl Stage for IlqrExploration {
         let mean_variance = variance_sum / ctx.steps as f64;
         let details = vec![
             ("plan_cost".to_string(), plan.cost()),
-            (
-                "plan_iterations".to_string(),
-                (plan.cost_history.len().saturating_sub(1)) as f64,
-            ),
+            ("plan_iterations".to_string(), plan.iterations() as f64),
             ("mean_model_variance".to_string(), mean_variance),
             ("mean_noise_std".to_string(), noise_std_sum / ctx.steps as f64),
             ("noise_decay".to_string(), self.decay),

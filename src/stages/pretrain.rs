@@ -176,14 +176,11 @@ impl Stage for PretrainPolicy {
             ctx.observer.message(&format!(
                 "replanned on the refitted model: cost {:.3} in {} iterations ({})",
                 replanned.cost(),
-                replanned.cost_history.len().saturating_sub(1),
+                replanned.iterations(),
                 replanned.stop
             ));
             details.push(("replan_cost".to_string(), replanned.cost()));
-            details.push((
-                "replan_iterations".to_string(),
-                replanned.cost_history.len().saturating_sub(1) as f64,
-            ));
+            details.push(("replan_iterations".to_string(), replanned.iterations() as f64));
             &replanned
         } else {
             plan

@@ -37,6 +37,12 @@ impl Plan {
         self.inputs.len()
     }
 
+    /// Optimiser iterations that produced the plan (`cost_history` minus its
+    /// initial entry).
+    pub fn iterations(&self) -> usize {
+        self.cost_history.len().saturating_sub(1)
+    }
+
     /// The final total cost.
     pub fn cost(&self) -> f64 {
         self.cost_history.last().copied().unwrap_or(f64::NAN)

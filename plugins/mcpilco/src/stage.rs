@@ -103,32 +103,24 @@ impl Stage for McPilcoTrials {
         self.done += 1;
         let (last_j, last_std) = report.costs.last().copied().unwrap_or((f64::NAN, f64::NAN));
         let first_j = report.costs.first().map_or(f64::NAN, |c| c.0);
+        let mut details: Vec<(String, f64)> = vec![
+            ("optimization_steps".into(), report.steps as f64),
+            ("initial_particle_cost".into(), first_j),
+            ("final_particle_cost".into(), last_j),
+            ("final_particle_cost_std".into(), last_std),
+            ("reinitializations".into(), report.reinitializations as f64),
+        ];
+        if let Some(k) = report.reverted_to_step {
+            details.push(("reverted_to_step_cost".into(), report.costs[k].0));
+            details.push(("reverted_to_step".into(), k as f64));
+        }
         Ok(TrialOutput {
             rollout,
             policy: Some(applied),
             fit_seconds,
             optimize_seconds,
             rollout_seconds: start.elapsed().as_secs_f64(),
-            details: [
-                ("optimization_steps".into(), report.steps as f64),
-                ("initial_particle_cost".into(), first_j),
-                ("final_particle_cost".into(), last_j),
-                ("final_particle_cost_std".into(), last_std),
-                ("reinitializations".into(), report.reinitializations as f64),
-            ]
-            .into_iter()
-            .chain(report.reverted_to_step.map(|k| {
-                (
-                    "reverted_to_step_cost".to_string(),
-                    report.costs.get(k).map_or(f64::NAN, |c| c.0),
-                )
-            }))
-            .chain(
-                report
-                    .reverted_to_step
-                    .map(|k| ("reverted_to_step".to_string(), k as f64)),
-            )
-            .collect(),
+            details,
         })
     }
 
