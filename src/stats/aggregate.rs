@@ -110,6 +110,19 @@ pub struct RunStats {
     pub seconds: f64,
     /// Policy-optimisation steps summed over its trials (0 without MC-PILCO trials).
     pub optimization_steps: f64,
+    /// Each trial's cost, success and optimisation steps, in order (the per-seed table).
+    pub trials: Vec<TrialOutcome>,
+}
+
+/// One trial of one run, as the per-seed table shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialOutcome {
+    /// The trial's reporting cost.
+    pub cost: f64,
+    /// Whether it succeeded.
+    pub success: bool,
+    /// Its policy-optimisation steps (MC-PILCO trials only).
+    pub optimization_steps: Option<f64>,
 }
 
 impl RunStats {
@@ -129,6 +142,15 @@ impl RunStats {
                 .iter()
                 .filter_map(|t| detail(t, OPTIMIZATION_STEPS))
                 .sum(),
+            trials: run
+                .trials
+                .iter()
+                .map(|t| TrialOutcome {
+                    cost: t.cost,
+                    success: t.success,
+                    optimization_steps: detail(t, OPTIMIZATION_STEPS),
+                })
+                .collect(),
         }
     }
 }
@@ -293,5 +315,8 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("| 1 | 1404 |"), "{md}");
+        assert!(md.contains("| m | 3 | 3/3 | 3 |"), "{md}");
+        assert!(md.contains("| 2 | 50.0, 15.0\\* (1000), 15.0\\* (604) |"), "{md}");
+        assert!(md.contains("| 4 | incomplete (2 of 3 trials) |"), "{md}");
     }
 }

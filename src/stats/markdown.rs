@@ -19,18 +19,21 @@ pub fn render(agg: &Aggregate) -> String {
     let _ = writeln!(md, "## Time to solve\n");
     let _ = writeln!(
         md,
-        "| method | runs | solved | median s | p5 s | p95 s | min s | max s | median first successful trial | median opt. steps per run |"
+        "| method | runs | final trial succeeds | solved | median s | p5 s | p95 s | min s | max s | median first successful trial | median opt. steps per run |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for m in &agg.methods {
         let t = &m.time_to_solve;
         let s =
             |f: fn(&Distribution) -> f64| t.seconds.as_ref().map_or("–".into(), |d| format!("{:.1}", f(d)));
         let steps: Vec<f64> = m.runs.iter().map(|r| r.optimization_steps).collect();
+        let final_ok = m.runs.iter().filter(|r| r.final_success).count();
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.method,
+            t.runs,
+            final_ok,
             t.runs,
             t.solved,
             s(|d| d.median),
@@ -42,6 +45,7 @@ pub fn render(agg: &Aggregate) -> String {
             Distribution::of(&steps).map_or("–".into(), |d| format!("{:.0}", d.median)),
         );
     }
+    per_seed(agg, &mut md);
     for m in &agg.methods {
         let _ = writeln!(md, "\n## {}\n", m.method);
         let seeds: Vec<String> = m.seeds.iter().map(u64::to_string).collect();
@@ -92,4 +96,53 @@ pub fn render(agg: &Aggregate) -> String {
         }
     }
     md
+}
+
+/// One row per seed, one column per method: each trial's cost (`*` = success) with
+/// its optimisation steps in brackets; an unfinished run shows how far it got.
+fn per_seed(agg: &Aggregate, md: &mut String) {
+    let mut seeds: Vec<u64> = agg
+        .methods
+        .iter()
+        .flat_map(|m| m.seeds.iter().chain(m.incomplete.iter().map(|r| &r.seed)))
+        .copied()
+        .collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    if seeds.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "\n## Per seed\n");
+    let _ = writeln!(
+        md,
+        "Cost per trial (`*` = success; optimisation steps in brackets).\n"
+    );
+    let names: Vec<&str> = agg.methods.iter().map(|m| m.method.as_str()).collect();
+    let _ = writeln!(md, "| seed | {} |", names.join(" | "));
+    let _ = writeln!(md, "|---:|{}", "---|".repeat(names.len()));
+    for seed in seeds {
+        let cells: Vec<String> = agg.methods.iter().map(|m| seed_cell(m, seed)).collect();
+        let _ = writeln!(md, "| {seed} | {} |", cells.join(" | "));
+    }
+}
+
+fn seed_cell(m: &super::aggregate::MethodSummary, seed: u64) -> String {
+    if let Some(run) = m.runs.iter().find(|r| r.seed == seed) {
+        let trials: Vec<String> = run
+            .trials
+            .iter()
+            .map(|t| {
+                let mark = if t.success { "\\*" } else { "" };
+                match t.optimization_steps {
+                    Some(steps) => format!("{:.1}{mark} ({steps:.0})", t.cost),
+                    None => format!("{:.1}{mark}", t.cost),
+                }
+            })
+            .collect();
+        return trials.join(", ");
+    }
+    match m.incomplete.iter().find(|r| r.seed == seed) {
+        Some(r) => format!("incomplete ({} of {} trials)", r.trials_done, m.trials_per_run),
+        None => "–".into(),
+    }
 }
