@@ -181,7 +181,7 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
 /// Runs the jobs, `opts.jobs` at a time, printing a line as each ends; returns the
 /// failures (seed and log).
 fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
-    let exe = std::env::current_exe().context("finding the ebpilco binary to run the seeds")?;
+    let exe = own_binary()?;
     let workers = opts.jobs.min(jobs.len());
     let queue = Mutex::new(VecDeque::from(jobs));
     let (tx, rx) = mpsc::channel::<(Job, Outcome)>();
@@ -224,6 +224,18 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
     Ok(failures)
 }
 
+/// The binary the seeds run. On Linux `/proc/self/exe`: the file this process was
+/// started from even after `cargo build` has replaced the file at its path, so a
+/// repeat that runs for hours keeps running every seed with one binary (the path
+/// would hand later seeds the new build). Elsewhere the path.
+fn own_binary() -> Result<PathBuf> {
+    let proc_exe = Path::new("/proc/self/exe");
+    if cfg!(target_os = "linux") && proc_exe.exists() {
+        return Ok(proc_exe.to_path_buf());
+    }
+    std::env::current_exe().context("finding the ebpilco binary to run the seeds")
+}
+
 /// The next job; the queue's lock is released before the job runs.
 fn next_job(queue: &Mutex<VecDeque<Job>>) -> Option<Job> {
     queue.lock().ok()?.pop_front()
@@ -251,8 +263,12 @@ fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
             cmd.arg("--resume");
         }
         stop_with_parent(&mut cmd);
-        writeln!(log, "$ {cmd:?} (RAYON_NUM_THREADS={threads})")
-            .with_context(|| format!("writing {}", log_path.display()))?;
+        let path = std::env::current_exe().map_or_else(|_| "?".into(), |p| p.display().to_string());
+        writeln!(
+            log,
+            "$ {cmd:?} (RAYON_NUM_THREADS={threads}; repeat started from {path})"
+        )
+        .with_context(|| format!("writing {}", log_path.display()))?;
         let status = cmd
             .env("RAYON_NUM_THREADS", threads.to_string())
             .stdin(Stdio::null())

@@ -450,3 +450,51 @@ fn killing_repeat_stops_its_runs() {
         runs_writing_into(&out).is_empty()
     });
 }
+
+/// A repeat keeps running its seeds with the binary it was started from when that
+/// file is replaced mid-repeat (as `cargo build` does): the second seed still runs
+/// all its trials instead of starting the new file (here a script that exits 3).
+#[cfg(target_os = "linux")]
+#[test]
+fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = short_gp_ilqr(tmp.path());
+    let exe = tmp.path().join("ebpilco-copy");
+    std::fs::copy(env!("CARGO_BIN_EXE_ebpilco"), &exe).unwrap();
+    let out = tmp.path().join("out");
+    let mut repeat = Command::new(&exe)
+        .args([
+            "repeat",
+            s(&cfg),
+            "--seeds",
+            "1..=2",
+            "--jobs",
+            "1",
+            "--out",
+            s(&out),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // As soon as seed 1 has started, replace the file by one that cannot run a seed.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !out.join("short/seed1/log.txt").exists() {
+        assert!(Instant::now() < deadline, "seed 1 never started");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::fs::remove_file(&exe).unwrap();
+    std::fs::write(&exe, "#!/bin/sh\nexit 3\n").unwrap();
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let status = repeat.wait_with_output().unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let second = json(&out.join("short/seed2/summary.json"));
+    assert_eq!(second["trials"].as_array().unwrap().len(), 3);
+}
