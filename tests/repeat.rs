@@ -464,7 +464,7 @@ fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
     let exe = tmp.path().join("ebpilco-copy");
     std::fs::copy(env!("CARGO_BIN_EXE_ebpilco"), &exe).unwrap();
     let out = tmp.path().join("out");
-    let mut repeat = Command::new(&exe)
+    let repeat = Command::new(&exe)
         .args([
             "repeat",
             s(&cfg),
