@@ -130,6 +130,15 @@ impl RunStats {
     pub fn of(run: &RunRecord) -> RunStats {
         let last = run.trials.last();
         let first = run.trials.iter().position(|t| t.success);
+        let trials: Vec<TrialOutcome> = run
+            .trials
+            .iter()
+            .map(|t| TrialOutcome {
+                cost: t.cost,
+                success: t.success,
+                optimization_steps: detail(t, OPTIMIZATION_STEPS),
+            })
+            .collect();
         RunStats {
             seed: run.seed,
             final_cost: last.map_or(f64::NAN, |t| t.cost),
@@ -137,20 +146,8 @@ impl RunStats {
             first_success: first.map(|k| run.trials[k].trial),
             seconds_to_solve: first.map(|k| run.trials[..=k].iter().map(|t| t.seconds).sum()),
             seconds: run.trials.iter().map(|t| t.seconds).sum(),
-            optimization_steps: run
-                .trials
-                .iter()
-                .filter_map(|t| detail(t, OPTIMIZATION_STEPS))
-                .sum(),
-            trials: run
-                .trials
-                .iter()
-                .map(|t| TrialOutcome {
-                    cost: t.cost,
-                    success: t.success,
-                    optimization_steps: detail(t, OPTIMIZATION_STEPS),
-                })
-                .collect(),
+            optimization_steps: trials.iter().filter_map(|t| t.optimization_steps).sum(),
+            trials,
         }
     }
 }
