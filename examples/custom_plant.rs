@@ -34,6 +34,7 @@ impl Plant for DampedPendulum {
                 position: 0,
                 velocity: 1,
             }],
+            chain: None,
         }
     }
 

@@ -67,7 +67,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
             config_file.display()
         );
     }
-    let cfg = ExperimentConfig::load(&config_file)?;
+    let mut cfg = ExperimentConfig::load(&config_file)?;
     let run = discover::read_run(dir)?;
     let trial = match opts.trial {
         Some(t) => {
@@ -110,7 +110,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let own = cfg.plant.spec();
     let mut plant = match &opts.plant {
         Some(p) => PlantTable::load(p)?,
-        None => cfg.plant,
+        None => cfg.plant.clone(),
     };
     let spec = plant.spec();
     if own.state_names != spec.state_names || own.input_names != spec.input_names || own.dt != spec.dt {
@@ -125,6 +125,14 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
             own.dt
         );
     }
+    // The report cost's and the success conditions' geometry (tip, link lengths) come
+    // from the plant the policy is replayed on.
+    cfg.bind_plant_tables(&spec).with_context(|| {
+        format!(
+            "binding the run's [report_cost] and [success] to {}",
+            opts.plant.as_deref().unwrap_or(Path::new("its plant")).display()
+        )
+    })?;
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
     let x_mean = cfg.rollout.mean(&plant.rest_state());
     let seed = opts.seed.unwrap_or(cfg.seed);

@@ -39,14 +39,13 @@ pub struct ExperimentConfig {
     /// The cost the trajectory optimiser minimises.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cost: Option<Box<dyn Cost>>,
-    /// The cost every trial is scored with (the paper: the PILCO tip-distance cost).
-    #[serde(default = "default_report_cost")]
+    /// The cost every trial is scored with (the paper: PILCO's tip-distance cost,
+    /// `TipCost`). Required: what "cost" means depends on the robot.
     pub report_cost: Box<dyn Cost>,
     /// Horizon, measurement noise and initial-state distribution of every trial.
     #[serde(default)]
     pub rollout: RolloutSettings,
-    /// When a trial counts as solving the task.
-    #[serde(default)]
+    /// When a trial counts as solving the task. Required, like `report_cost`.
     pub success: SuccessCriterion,
     /// The algorithm: its stages in order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -57,16 +56,11 @@ fn default_seed() -> u64 {
     1
 }
 
-/// The paper's reporting cost, by name so that this crate needs no costs-crate type.
-fn default_report_cost() -> Box<dyn Cost> {
-    serde_json::from_str(r#"{"type":"PilcoTipCost"}"#).expect("PilcoTipCost is registered")
-}
-
 impl ExperimentConfig {
     /// Loads the experiment file at `path` and checks it as a whole ([`Self::check`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: Self = config::load(path)?;
-        cfg.check().map_err(|e| ConfigError {
+        let mut cfg: Self = config::load(path)?;
+        cfg.bind().map_err(|e| ConfigError {
             file: path.to_path_buf(),
             line: None,
             table: String::new(),
@@ -76,20 +70,23 @@ impl ExperimentConfig {
         Ok(cfg)
     }
 
-    /// Checks what no single table can: the horizon against the plant's `dt`, the
-    /// costs and the success criterion against the spec, and that every stage has
-    /// the model, optimiser and cost it needs. Returns nothing; errors name the
-    /// table.
-    pub fn check(&self) -> ebpilco_api::Result<()> {
+    /// Checks what no single table can and binds every table that needs the plant
+    /// to its spec: the horizon against the plant's `dt`, the costs and the success
+    /// criterion against the spec (names, indices, links), the success window
+    /// against the horizon, and that every stage has the model, optimiser and cost it
+    /// needs. Errors name the table.
+    pub fn bind(&mut self) -> ebpilco_api::Result<()> {
         let spec = self.plant.spec();
         self.rollout.check(spec.dt, spec.state_dim())?;
-        self.success.check(&spec)?;
-        self.report_cost
-            .check(&spec)
-            .map_err(|e| ebpilco_api::Error::invalid("report_cost", e.to_string()))?;
-        if let Some(c) = &self.cost {
-            c.check(&spec)
-                .map_err(|e| ebpilco_api::Error::invalid("cost", e.to_string()))?;
+        self.bind_plant_tables(&spec)?;
+        if self.success.window > self.rollout.horizon + 1e-9 {
+            return Err(ebpilco_api::Error::invalid(
+                "[success] `window`",
+                format!(
+                    "is {} s, longer than the [rollout] horizon of {} s",
+                    self.success.window, self.rollout.horizon
+                ),
+            ));
         }
         if let Some(last) = self.stages.last().filter(|s| s.trials() == 0) {
             return Err(ebpilco_api::Error::invalid(
@@ -100,14 +97,33 @@ impl ExperimentConfig {
                 ),
             ));
         }
-        for (i, stage) in self.stages.iter().enumerate() {
+        for (i, stage) in self.stages.iter_mut().enumerate() {
+            let table = format!("[[stages]] #{}", i + 1);
+            stage
+                .bind(&spec)
+                .map_err(|e| ebpilco_api::Error::invalid(table.clone(), e.to_string()))?;
             stage
                 .check(
                     self.model.is_some(),
                     self.optimizer.is_some(),
                     self.cost.is_some(),
                 )
-                .map_err(|e| ebpilco_api::Error::invalid(format!("[[stages]] #{}", i + 1), e.to_string()))?;
+                .map_err(|e| ebpilco_api::Error::invalid(table, e.to_string()))?;
+        }
+        Ok(())
+    }
+
+    /// Binds the tables whose meaning depends on the plant — the costs and the
+    /// success criterion — to `spec`: used on load, and again when a run is replayed
+    /// on another plant (their geometry then comes from that plant).
+    pub fn bind_plant_tables(&mut self, spec: &ebpilco_api::SystemSpec) -> ebpilco_api::Result<()> {
+        self.success.bind(spec)?;
+        self.report_cost
+            .bind(spec)
+            .map_err(|e| ebpilco_api::Error::invalid("[report_cost]", e.to_string()))?;
+        if let Some(c) = &mut self.cost {
+            c.bind(spec)
+                .map_err(|e| ebpilco_api::Error::invalid("[cost]", e.to_string()))?;
         }
         Ok(())
     }

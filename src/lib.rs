@@ -17,6 +17,7 @@ pub mod compare;
 pub mod experiment;
 pub mod fsutil;
 pub mod model_io;
+pub mod plan;
 pub mod plugins;
 pub mod prediction;
 pub mod progress;

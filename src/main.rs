@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use ebpilco::apply::ApplyOptions;
 use ebpilco::compare::{CompareOptions, compare};
 use ebpilco::fsutil::write_atomic;
+use ebpilco::plan::{PlanOptions, PlanTables, plan};
 use ebpilco::progress::ProgressLine;
 use ebpilco::repeat::{RepeatOptions, repeat};
 use ebpilco::runner::Runner;
@@ -151,13 +152,29 @@ enum Command {
         #[arg(long)]
         trial: Option<usize>,
     },
-    /// Run the config's trajectory optimiser once on its model from the initial-state mean.
+    /// Run the config's trajectory optimiser once from the initial-state mean, on its
+    /// model or on the plant itself; optionally run the plan's feedback law on the plant.
     Plan {
-        /// Experiment config with `[model]`, `[optimizer]` and `[cost]`.
+        /// Experiment config with `[optimizer]`, `[cost]` and `[model]` (or `--true-model`).
         config: PathBuf,
         /// Plan CSV (default: plan.csv); the gains go beside it (`<name>-gains.csv`).
         #[arg(long, default_value = "plan.csv")]
         out: PathBuf,
+        /// Plan on the known robot: the config's `[plant]` as a zero-variance model
+        /// (`PlantModel`, Jacobians by Richardson differences).
+        #[arg(long)]
+        true_model: bool,
+        /// Seconds planned beyond the horizon, so that the gains stay stabilising to
+        /// its end (as `IlqrExploration.plan_margin`).
+        #[arg(long, default_value_t = 0.0)]
+        margin: f64,
+        /// Run the plan's feedback law on the plant for this many episodes (initial
+        /// states and measurement noise from `[rollout]`) and count `[success]`.
+        #[arg(long, default_value_t = 0)]
+        episodes: usize,
+        /// Seed of the episodes (default: the config's seed).
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// Fit a dynamics model on logged transitions, or predict with a fitted one.
     #[command(subcommand)]
@@ -331,7 +348,25 @@ fn run(cli: Cli) -> Result<()> {
             max_trials,
             log_every,
         } => run_experiment(&config, seed, out, resume, max_trials, log_every),
-        Command::Plan { config, out } => plan(&config, &out),
+        Command::Plan {
+            config,
+            out,
+            true_model,
+            margin,
+            episodes,
+            seed,
+        } => {
+            let tables = PlanTables::load(&config)?;
+            let opts = PlanOptions {
+                out,
+                true_model,
+                margin,
+                episodes,
+                seed,
+            };
+            plan(tables, &opts).with_context(|| format!("planning with {}", config.display()))?;
+            Ok(())
+        }
         Command::Repeat {
             configs,
             seeds,
@@ -492,6 +527,7 @@ fn run_experiment(
         .unwrap_or_else(|| "run".into());
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)));
     let seed = cfg.seed;
+    let cost_name = ebpilco::api::registry::type_name_of(cfg.report_cost.as_ref()).to_string();
     let mut runner = Runner::new(cfg, &out).with_context(|| format!("checking {}", config.display()))?;
     let mut progress = ProgressLine::new();
     if let Some(n) = log_every {
@@ -514,7 +550,7 @@ fn run_experiment(
     );
     println!(
         "{:>5}  {:<20} {:>12} {:>8} {:>10}",
-        "trial", "stage", "PILCO cost", "success", "seconds"
+        "trial", "stage", cost_name, "success", "seconds"
     );
     for t in &summary.trials {
         println!(
@@ -528,94 +564,6 @@ fn run_experiment(
     }
     println!("total {:.2} s", summary.seconds);
     Ok(())
-}
-
-fn plan(config: &Path, out: &Path) -> Result<()> {
-    let cfg = ExperimentConfig::load(config)?;
-    let spec = cfg.plant.spec();
-    let (Some(model), Some(optimizer), Some(cost)) = (&cfg.model, &cfg.optimizer, &cfg.cost) else {
-        bail!(
-            "{}: plan needs [model], [optimizer] and [cost] tables",
-            config.display()
-        );
-    };
-    if model.spec().is_none() {
-        bail!(
-            "{}: the [model] has not been fitted; plan needs a known model (e.g. type = \"CartPoleOde\")",
-            config.display()
-        );
-    }
-    let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
-    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
-    let start = std::time::Instant::now();
-    let plan = optimizer.optimize(
-        model.as_ref(),
-        cost.as_ref(),
-        &x0,
-        steps,
-        None,
-        &mut ebpilco::api::observer::Silent,
-    )?;
-    let seconds = start.elapsed().as_secs_f64();
-    let mut header = vec!["t".to_string()];
-    header.extend(spec.state_names.iter().cloned());
-    header.extend(spec.input_names.iter().cloned());
-    let mut csv = header.join(",") + "\n";
-    for (t, x) in plan.states.iter().enumerate() {
-        let mut cells: Vec<String> = vec![format!("{}", (t as f64 * spec.dt * 1e9).round() / 1e9)];
-        cells.extend(x.iter().map(|v| v.to_string()));
-        match plan.inputs.get(t) {
-            Some(u) => cells.extend(u.iter().map(|v| v.to_string())),
-            None => cells.extend(std::iter::repeat_n(String::new(), spec.input_dim())),
-        }
-        csv.push_str(&(cells.join(",") + "\n"));
-    }
-    write_atomic(out, csv.as_bytes())?;
-    let mut gheader = vec!["t".to_string()];
-    for u in &spec.input_names {
-        gheader.push(format!("k_{u}"));
-        gheader.extend(spec.state_names.iter().map(|x| format!("K_{u}_{x}")));
-    }
-    let nx = spec.state_dim();
-    let rows = (0..plan.steps())
-        .map(|t| {
-            let mut row = vec![(t as f64 * spec.dt * 1e9).round() / 1e9];
-            for i in 0..spec.input_dim() {
-                row.push(plan.feedforward[t][i]);
-                row.extend(&plan.gains[t][i * nx..(i + 1) * nx]);
-            }
-            row
-        })
-        .collect();
-    let gains_path = gains_path(out);
-    write_atomic(
-        &gains_path,
-        Table {
-            header: gheader,
-            rows,
-        }
-        .to_csv()
-        .as_bytes(),
-    )?;
-    let success = cfg.success.evaluate(&plan.states, spec.dt);
-    println!(
-        "{} iterations ({}), {seconds:.3} s; nominal trajectory {} the success criterion",
-        plan.iterations(),
-        plan.stop,
-        if success { "meets" } else { "does not meet" }
-    );
-    println!("plan: {}, gains: {}", out.display(), gains_path.display());
-    println!("cost: {}", plan.cost());
-    Ok(())
-}
-
-/// `plan.csv` → `plan-gains.csv`.
-fn gains_path(plan: &Path) -> PathBuf {
-    let stem = plan
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_else(|| "plan".into());
-    plan.with_file_name(format!("{stem}-gains.csv"))
 }
 
 fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {

@@ -12,7 +12,7 @@ use crate::experiment::PlantTable;
 /// A document with one table named after its plugin kind (the table name is taken
 /// from the first key, whatever it is).
 #[derive(serde::Deserialize)]
-#[serde(bound = "Box<T>: serde::de::DeserializeOwned")]
+#[serde(bound = "Box<T>: serde::de::DeserializeOwned", deny_unknown_fields)]
 struct Only<T: ?Sized> {
     #[serde(
         alias = "plant",
@@ -27,6 +27,24 @@ struct Only<T: ?Sized> {
 
 fn first_error<T: serde::de::DeserializeOwned>(src: &str) -> Option<String> {
     toml::from_str::<T>(src).err().map(|e| e.message().to_string())
+}
+
+/// Just `[[stages]]`, as stages are written in a config.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StagesOnly {
+    #[allow(dead_code)]
+    stages: Vec<Box<dyn ebpilco_api::Stage>>,
+}
+
+/// The table header a plugin of `kind` is written under in a config: `[[stages]]` for
+/// stages, `[kind]` for the others.
+pub fn table_header(kind: &str) -> String {
+    if kind == "stage" {
+        "[[stages]]".to_string()
+    } else {
+        format!("[{kind}]")
+    }
 }
 
 /// Just a `[model]` table.
@@ -50,7 +68,7 @@ pub fn listing(examples: bool) -> String {
         for p in all.iter().filter(|p| p.kind == *kind) {
             out.push_str(&format!("  {:width$}  {}\n", p.name, p.summary));
             if examples {
-                out.push_str(&format!("\n    [{kind}]\n"));
+                out.push_str(&format!("\n    {}\n", table_header(kind)));
                 for line in p.example.lines() {
                     out.push_str(&format!("    {line}\n"));
                 }
@@ -64,7 +82,7 @@ pub fn listing(examples: bool) -> String {
 /// Deserialises `info`'s example as a table of its kind. Relative paths in examples
 /// are relative to the working directory (the workspace root in tests).
 pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
-    let src = format!("[{}]\n{}", info.kind, info.example);
+    let src = format!("{}\n{}", table_header(info.kind), info.example);
     let file = Path::new("<example>");
     match info.kind {
         "plant" => config::from_toml_str::<PlantTable>(&src, file).map(|_| ()),
@@ -74,7 +92,7 @@ pub fn build_example(info: &PluginInfo) -> Result<(), ConfigError> {
             config::from_toml_str::<Only<dyn ebpilco_api::TrajectoryOptimizer>>(&src, file).map(|_| ())
         }
         "policy" => config::from_toml_str::<Only<dyn ebpilco_api::Policy>>(&src, file).map(|_| ()),
-        "stage" => config::from_toml_str::<Only<dyn ebpilco_api::Stage>>(&src, file).map(|_| ()),
+        "stage" => config::from_toml_str::<StagesOnly>(&src, file).map(|_| ()),
         other => Err(ConfigError {
             file: file.into(),
             line: None,

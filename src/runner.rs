@@ -111,8 +111,14 @@ fn json<T: Serialize + ?Sized>(value: &T) -> Result<String> {
 
 impl Runner {
     /// A runner for `config` (checked) writing into `out`.
-    pub fn new(config: ExperimentConfig, out: &Path) -> Result<Self> {
-        config.check()?;
+    pub fn new(mut config: ExperimentConfig, out: &Path) -> Result<Self> {
+        config.bind()?;
+        if config.stages.is_empty() {
+            return Err(Error::invalid(
+                "[[stages]]",
+                "the config has no stages, so a run would do nothing; add at least one",
+            ));
+        }
         let spec = config.plant.spec();
         let steps = config.rollout.check(spec.dt, spec.state_dim())?;
         Ok(Runner {

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{ebpilco, stderr, stdout, write};
+use common::{CARTPOLE_TASK, ebpilco, stderr, stdout, write};
 
 #[test]
 fn simulate_writes_one_row_per_step_plus_the_start() {
@@ -96,7 +96,7 @@ fn check_prints_the_resolved_config() {
     let cfg = write(
         dir.path(),
         "c.toml",
-        "[plant]\ntype = \"CartPoleOde\"\npole_length = 0.6\n",
+        &format!("[plant]\ntype = \"CartPoleOde\"\npole_length = 0.6\n{CARTPOLE_TASK}"),
     );
     let text = stdout(&ebpilco(&["check", cfg.to_str().unwrap()]));
     assert!(text.contains("pole_length = 0.6\n"), "{text}");
@@ -242,8 +242,10 @@ fn fixed_hyperparameters_come_from_the_config() {
     let cfg = write(
         dir.path(),
         "fixed.toml",
-        "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n\
-         lengthscales = [1.0, 2.0, 3.0, 1.0, 1.0, 4.0]\nsignal_std = 0.5\nnoise_std = 0.01\n",
+        &format!(
+            "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n\
+             lengthscales = [1.0, 2.0, 3.0, 1.0, 1.0, 4.0]\nsignal_std = 0.5\nnoise_std = 0.01\n{CARTPOLE_TASK}"
+        ),
     );
     let text = stdout(&ebpilco(&["check", cfg.to_str().unwrap()]));
     assert!(
@@ -253,7 +255,9 @@ fn fixed_hyperparameters_come_from_the_config() {
     let bad = write(
         dir.path(),
         "bad.toml",
-        "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n",
+        &format!(
+            "[plant]\ntype = \"CartPoleOde\"\n[model]\ntype = \"FullStateGp\"\ntrain = false\n{CARTPOLE_TASK}"
+        ),
     );
     let err = stderr(&ebpilco(&["check", bad.to_str().unwrap()]));
     assert!(

@@ -26,7 +26,7 @@ fn particle_gradient_matches_finite_differences() {
     policy
         .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
         .unwrap();
-    let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap();
+    let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
     let (particles, steps, x0) = (5, 8, vec![0.0; 4]);
     let mut rollout = ParticleRollout::new(&model, &policy, particles, steps).unwrap();
     for dropout in [0.0, 0.25] {

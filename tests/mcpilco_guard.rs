@@ -21,8 +21,8 @@ struct UphillCost {
 
 #[typetag::serde]
 impl Cost for UphillCost {
-    fn check(&self, spec: &SystemSpec) -> Result<()> {
-        self.inner.check(spec)
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
+        self.inner.bind(spec)
     }
     fn value(&self, x: &[f64], u: &[f64]) -> f64 {
         self.inner.value(x, u)
@@ -96,7 +96,9 @@ fn the_divergence_guard_restores_the_best_step() {
     initial
         .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
         .unwrap();
-    let saturating = || -> Box<dyn Cost> { serde_json::from_str(r#"{"type":"SaturatingCost"}"#).unwrap() };
+    let saturating = || -> Box<dyn Cost> {
+        serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap()
+    };
     let uphill = UphillCost { inner: saturating() };
 
     let (last, off) = optimize(&settings(0.05, 150, 0.0), &initial, &model, &uphill, &spec);

@@ -24,10 +24,7 @@ fn ilqr_on_the_true_model_swings_up() {
         plan.to_str().unwrap(),
     ]));
     println!("{text}");
-    assert!(
-        text.contains("nominal trajectory meets the success criterion"),
-        "{text}"
-    );
+    assert!(text.contains("nominal trajectory meets [success]"), "{text}");
     let cost: f64 = text
         .lines()
         .last()

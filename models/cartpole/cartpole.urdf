@@ -46,6 +46,10 @@
     </visual>
   </link>
 
+  <!-- The free end of the pole: no mass, only a name for its position (tip costs and
+       tip conditions refer to it). -->
+  <link name="tip"/>
+
   <joint name="cart" type="prismatic">
     <parent link="world"/>
     <child link="cart"/>
@@ -63,5 +67,11 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <dynamics damping="0" friction="0"/>
+  </joint>
+
+  <joint name="tip" type="fixed">
+    <parent link="pole"/>
+    <child link="tip"/>
+    <origin xyz="0 0 -0.5" rpy="0 0 0"/>
   </joint>
 </robot>

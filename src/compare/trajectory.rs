@@ -135,31 +135,36 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
         seed,
     )
     .with_context(|| format!("predicting with {}", model_file.display()))?;
-    let (p, th) = (cfg.success.position, cfg.success.angle);
-    let (p_name, th_name, u_name) = (
-        spec.state_names[p].clone(),
-        spec.state_names[th].clone(),
-        spec.input_names
-            .first()
-            .cloned()
-            .context("the plant has no inputs")?,
-    );
-    let panels = [
-        panel(&p_name, &times, col(&p_name)?, &pred, p, false),
-        panel(&th_name, &times, col(&th_name)?, &pred, th, false),
-        panel(&u_name, &times, col(&u_name)?, &pred, 0, true),
-    ];
+    // One panel per generalised position (the joint coordinates), then one per input.
+    let positions: Vec<usize> = if spec.position_velocity.is_empty() {
+        (0..spec.state_dim()).collect()
+    } else {
+        spec.position_velocity.iter().map(|pv| pv.position).collect()
+    };
+    let mut panels = Vec::new();
+    for &i in &positions {
+        let name = &spec.state_names[i];
+        panels.push(panel(name, &times, col(name)?, &pred, i, false));
+    }
+    for (k, name) in spec.input_names.iter().enumerate() {
+        panels.push(panel(name, &times, col(name)?, &pred, k, true));
+    }
     let title = format!(
         "{} seed {}: trial {last} on the plant vs the model's {particles}-particle prediction",
         run.method, run.seed
     );
     let t_end = times.last().copied().unwrap_or(1.0);
     write_png(file, |tmp| {
-        let root = BitMapBackend::new(tmp, (1000, 900)).into_drawing_area();
+        let root = BitMapBackend::new(tmp, (1000, 300 * panels.len() as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let root = root.titled(&title, ("sans-serif", 20)).map_err(err)?;
         let c = colour(m);
-        for (k, (area, pn)) in root.split_evenly((3, 1)).iter().zip(&panels).enumerate() {
+        for (k, (area, pn)) in root
+            .split_evenly((panels.len(), 1))
+            .iter()
+            .zip(&panels)
+            .enumerate()
+        {
             let values = pn
                 .plant
                 .iter()
@@ -199,7 +204,7 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
                 .label("plant")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
             if k > 0 {
-                continue; // one legend, on the first panel, says it for all three
+                continue; // one legend, on the first panel, says it for all
             }
             chart
                 .configure_series_labels()

@@ -14,13 +14,17 @@ use serde::{Deserialize, Serialize};
 /// paper); roll the plan out on the plant with feedback compensation
 /// `g = v*_t + K_t(x̂ − x*_t)`, `ŝ = s(g)`, and variance-adaptive noise: with
 /// `σ²_tot` the model's total predicted variance at `(x̂, ŝ)`,
-/// `σ² = σ²_tot + exp(−a (σ²_tot − b))`, `ũ ~ N(ŝ, σ²)` clipped to the bounds less
-/// `clip_margin`.
+/// `σ² = σ²_tot + exp(−a (σ²_tot − b))`, `ũ_i ~ N(ŝ_i, (f h_i)² σ²)` clipped to the
+/// bounds less `clip_margin`, where `h_i` is input `i`'s half-range
+/// `(upper − lower)/2` and `f` is `noise_fraction`. The noise is thus stated relative
+/// to each input's range: the same settings explore a ±10 N cart-pole and a
+/// ±3.5 N·m pendubot alike (for the cart-pole, `f = 0.1` is a std of `σ` N).
 ///
 /// The decay `a` is lowered (× `decay_factor`) after a trial whose mean `σ²_tot` fell
 /// below the previous trial's, so exploration shrinks as the model grows confident.
-/// The paper gives no values for `a` and `b`; the defaults (a = 2, b = 1) give an
-/// input-noise std of about 2.7 N at first, tending to 1 N as `a` falls.
+/// The paper gives no values for `a` and `b`; with the defaults (a = 1, b = 1,
+/// f = 0.1) the noise std starts near `σ = √e ≈ 1.6` (16 % of the half-range, when
+/// the model is confident) and grows with the model's variance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IlqrExploration {
@@ -30,6 +34,8 @@ pub struct IlqrExploration {
     pub decay: f64,
     /// Variance offset `b`.
     pub offset: f64,
+    /// Noise std per unit of `σ`, as a fraction `f` of each input's half-range.
+    pub noise_fraction: f64,
     /// Factor applied to `a` when the model's variance falls.
     pub decay_factor: f64,
     /// Inject the variance-adaptive noise (false: feedback compensation only).
@@ -53,8 +59,9 @@ impl Default for IlqrExploration {
     fn default() -> Self {
         IlqrExploration {
             trials: 5,
-            decay: 2.0,
+            decay: 1.0,
             offset: 1.0,
+            noise_fraction: 0.1,
             decay_factor: 0.5,
             noise: true,
             clip_margin: 1e-3,
@@ -86,6 +93,8 @@ impl Stage for IlqrExploration {
         }
         if self.trials == 0
             || !(self.decay >= 0.0
+                && self.noise_fraction.is_finite()
+                && self.noise_fraction >= 0.0
                 && self.decay_factor > 0.0
                 && self.decay_factor <= 1.0
                 && self.clip_margin >= 0.0
@@ -93,7 +102,7 @@ impl Stage for IlqrExploration {
         {
             return Err(Error::invalid(
                 "IlqrExploration",
-                "needs trials ≥ 1, decay ≥ 0, 0 < decay_factor ≤ 1, clip_margin ≥ 0 and plan_margin ≥ 0",
+                "needs trials ≥ 1, decay ≥ 0, noise_fraction ≥ 0, 0 < decay_factor ≤ 1, clip_margin ≥ 0 and plan_margin ≥ 0",
             ));
         }
         Ok(())
@@ -140,6 +149,10 @@ impl Stage for IlqrExploration {
         let (mut mean, mut var) = (vec![0.0; nx], vec![0.0; nx]);
         let (mut variance_sum, mut noise_std_sum) = (0.0, 0.0);
         let (decay, offset, noise, margin) = (self.decay, self.offset, self.noise, self.clip_margin);
+        let scales: Vec<f64> = bounds
+            .iter()
+            .map(|b| self.noise_fraction * (0.5 * (b.upper - b.lower)))
+            .collect();
         let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng);
         let rollout = closed_loop(
             ctx.plant,
@@ -159,12 +172,17 @@ impl Stage for IlqrExploration {
                 let total: f64 = var.iter().sum();
                 let sigma2 = total + (-decay * (total - offset)).exp();
                 variance_sum += total;
-                noise_std_sum += sigma2.sqrt();
+                noise_std_sum += scales[0] * sigma2.sqrt();
                 Ok(s.iter()
                     .zip(bounds)
-                    .map(|(si, b)| {
+                    .zip(&scales)
+                    .map(|((si, b), scale)| {
                         let eps: f64 = StandardNormal.sample(rng);
-                        let u = if noise { si + sigma2.sqrt() * eps } else { *si };
+                        let u = if noise {
+                            si + scale * sigma2.sqrt() * eps
+                        } else {
+                            *si
+                        };
                         u.clamp(b.lower + margin, b.upper - margin)
                     })
                     .collect())
@@ -206,5 +224,5 @@ register_plugin!(PluginInfo {
     kind: "stage",
     name: "IlqrExploration",
     summary: "GP-iLQR (paper, Algorithm 1): fit, plan with iLQR on the model, roll out with feedback and variance-adaptive noise",
-    example: "type = \"IlqrExploration\"\ntrials = 5\ndecay = 2.0\noffset = 1.0\ndecay_factor = 0.5\n",
+    example: "type = \"IlqrExploration\"\ntrials = 5\ndecay = 1.0\noffset = 1.0\nnoise_fraction = 0.1\ndecay_factor = 0.5\n",
 });

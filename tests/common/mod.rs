@@ -41,3 +41,28 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     std::fs::write(&p, text).unwrap();
     p
 }
+
+/// What a cart-pole experiment needs besides its plant and model: the report cost,
+/// the success criterion and one stage (append it to a config under test).
+pub const CARTPOLE_TASK: &str = "
+[report_cost]
+type = \"TipCost\"
+point = \"tip\"
+target = [0.0, 0.0, 3.141592653589793, 0.0]
+width = 0.25
+
+[success]
+window = 1.0
+[[success.conditions]]
+state = \"p\"
+target = 0.0
+tolerance = 0.1
+[[success.conditions]]
+state = \"theta\"
+target_deg = 180.0
+tolerance_deg = 10.0
+
+[[stages]]
+type = \"RandomExploration\"
+trials = 1
+";

@@ -239,7 +239,12 @@ fn locate<C: DeserializeOwned>(src: &str, file: &Path, err: &toml::de::Error) ->
     let message = clean_message(err.message());
     let mut out = ConfigError {
         file: file.to_path_buf(),
-        line: err.span().map(|s| line_of_offset(src, s.start)),
+        // An empty span at the very start is toml's mark for a missing key of the
+        // document itself (a missing table), which has no line.
+        line: err
+            .span()
+            .filter(|s| !(s.start == 0 && s.end == 0))
+            .map(|s| line_of_offset(src, s.start)),
         table: String::new(),
         key: key_in_message(&message),
         message: message.clone(),

@@ -47,8 +47,11 @@ impl CostExpansion {
 /// every derivative against finite differences.
 #[typetag::serde(tag = "type")]
 pub trait Cost: std::fmt::Debug + Send + Sync {
-    /// Checks the cost's parameters against the system (dimensions, indices).
-    fn check(&self, spec: &SystemSpec) -> Result<()>;
+    /// Checks the cost's parameters against the system (dimensions, indices, link
+    /// names) and takes from `spec` what evaluating the cost needs (a cost on a link
+    /// point keeps the plant's kinematic chain). Called once before the cost is
+    /// evaluated, and again whenever it is used on another plant.
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()>;
 
     /// `c(x, u)`.
     fn value(&self, x: &[f64], u: &[f64]) -> f64;

@@ -21,8 +21,10 @@
 
 pub mod config;
 pub mod cost;
+pub mod differences;
 pub mod error;
 pub mod fastexp;
+pub mod kinematics;
 pub mod model;
 pub mod observer;
 pub mod optim;

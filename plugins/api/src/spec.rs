@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result, check_vector};
+use crate::kinematics::PlanarChain;
 
 /// Closed interval `[lower, upper]` for one input.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -62,6 +63,11 @@ pub struct SystemSpec {
     /// Position/velocity pairs of a mechanical system. Empty for systems without
     /// that structure.
     pub position_velocity: Vec<PositionVelocity>,
+    /// The robot's kinematic tree, for plants that are planar mechanisms: where its
+    /// links are at a state. Generic costs and success conditions that refer to a
+    /// link (a tip distance, an absolute link angle) need it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chain: Option<PlanarChain>,
 }
 
 impl SystemSpec {
@@ -83,6 +89,17 @@ impl SystemSpec {
     /// Index of the state entry called `name`.
     pub fn state_index(&self, name: &str) -> Option<usize> {
         self.state_names.iter().position(|n| n == name)
+    }
+
+    /// The kinematic chain, or an error saying that `what` needs one.
+    pub fn require_chain(&self, what: &str) -> Result<&PlanarChain> {
+        self.chain.as_ref().ok_or_else(|| {
+            Error::invalid(
+                what,
+                "refers to a link, but the plant describes no kinematic chain (UrdfPlant \
+                 and CartPoleOde do)",
+            )
+        })
     }
 
     /// Checks the spec for internal consistency: unique non-empty names, `dt > 0`,
@@ -169,6 +186,9 @@ impl SystemSpec {
                     ),
                 ));
             }
+        }
+        if let Some(chain) = &self.chain {
+            chain.check(n)?;
         }
         Ok(())
     }

@@ -103,6 +103,13 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
         Ok(Preparation::default())
     }
 
+    /// Checks the stage's own tables against the plant's spec and binds what needs
+    /// the plant (a cost on a link point). Called when the config is loaded, before
+    /// any trial.
+    fn bind(&mut self, _spec: &SystemSpec) -> Result<()> {
+        Ok(())
+    }
+
     /// Checks, before any work starts, that the experiment has what the stage needs.
     fn check(&self, has_model: bool, has_optimizer: bool, has_cost: bool) -> Result<()>;
 

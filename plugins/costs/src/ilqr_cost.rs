@@ -15,22 +15,24 @@ use crate::common::{batch_dims, check_finite, check_len, check_non_negative, che
 /// Angles are compared as they are, not wrapped: the cost has one basin, at
 /// `x_d` (θ = +π for the cart-pole), which is what makes iLQR swing up one way.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct IlqrCost {
-    /// Target state `x_d` (default `[0, 0, π, 0]`).
+    /// Target state `x_d`.
     pub target: Vec<f64>,
-    /// Per-entry scales `q_i > 0` of the running cost, `Q = diag(q)²` (default
-    /// `[2, 100, 6, 100]`): a deviation of `q_i` in entry `i` alone gives exponent 1.
+    /// Per-entry scales `q_i > 0` of the running cost, `Q = diag(q)²`, in each
+    /// entry's unit: a deviation of `q_i` in entry `i` alone gives exponent 1.
     pub q: Vec<f64>,
     /// Scales of the terminal cost, `Q_f = diag(q_final)²`; absent means `q`.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q_final: Option<Vec<f64>>,
-    /// Diagonal of `R̃ ≥ 0`, one per input (default `[1e-3]`).
+    /// Diagonal of `R̃ ≥ 0`, one per input, 1/(input unit)².
     pub r_squashed: Vec<f64>,
 }
 
-impl Default for IlqrCost {
-    fn default() -> Self {
+impl IlqrCost {
+    /// The paper's cart-pole iLQR cost (state `[p, ṗ, θ, θ̇]`, upright at θ = π):
+    /// `q = [2, 100, 6, 100]`, `r_squashed = [1e-3]`.
+    pub fn paper_cartpole() -> Self {
         IlqrCost {
             target: vec![0.0, 0.0, std::f64::consts::PI, 0.0],
             q: vec![2.0, 100.0, 6.0, 100.0],
@@ -80,7 +82,7 @@ impl IlqrCost {
 
 #[typetag::serde]
 impl Cost for IlqrCost {
-    fn check(&self, spec: &SystemSpec) -> Result<()> {
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         let (nx, nu) = (spec.state_dim(), spec.input_dim());
         check_len("target", self.target.len(), nx, "state entry")?;
         check_finite("target", &self.target)?;
@@ -155,6 +157,6 @@ impl Cost for IlqrCost {
 register_plugin!(PluginInfo {
     kind: "cost",
     name: "IlqrCost",
-    summary: "the paper's iLQR cost 1 − exp(−‖x − x_d‖²_{Q⁻¹}) + ½ ũᵀR̃ũ, Q = diag(q)²; default: cart-pole upright",
+    summary: "the paper's iLQR cost 1 − exp(−‖x − x_d‖²_{Q⁻¹}) + ½ ũᵀR̃ũ, Q = diag(q)²; every key but q_final required",
     example: "type = \"IlqrCost\"\ntarget = [0.0, 0.0, 3.141592653589793, 0.0]\nq = [2.0, 100.0, 6.0, 100.0]\nq_final = [2.0, 100.0, 6.0, 100.0]\nr_squashed = [0.001]\n",
 });

@@ -9,8 +9,9 @@ use crate::common::{batch_dims, check_finite, check_index, check_len, check_posi
 /// marked `absolute` and `a_i = x_{e_i}` otherwise, over the selected state entries
 /// `e_i`. Input-independent; the terminal cost is the same function.
 ///
-/// The defaults are the MC-PILCO cart-pole cost `1 − exp(−(|θ| − π)²/3² − p²/1²)`,
-/// which is minimal for the pole upright either way round (θ = ±π).
+/// Every key is required. The MC-PILCO cart-pole cost
+/// `1 − exp(−(|θ| − π)²/3² − p²/1²)`, minimal for the pole upright either way round
+/// (θ = ±π), is [`SaturatingCost::mc_pilco_cartpole`].
 ///
 /// `|·|` has a kink at 0. There the gradient is taken with `sign(0) = 0` (so an
 /// absolute entry at exactly 0 contributes no gradient), and the exponent's curvature
@@ -18,21 +19,23 @@ use crate::common::{batch_dims, check_finite, check_index, check_len, check_posi
 /// both are exact. (A gradient-based optimiser started at exactly θ = 0 therefore
 /// sees no pull in θ from this cost: start it off the kink.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct SaturatingCost {
-    /// State indices `e_i` of the compared entries (default `[2, 0]`: θ and p).
+    /// State indices `e_i` of the compared entries.
     pub entries: Vec<usize>,
-    /// Target per entry (default `[π, 0]`).
+    /// Target per entry.
     pub target: Vec<f64>,
-    /// Lengthscale `ℓ_i > 0` per entry (default `[3, 1]`).
+    /// Lengthscale `ℓ_i > 0` per entry, in the entry's unit.
     pub lengthscales: Vec<f64>,
-    /// Whether entry `i` is compared by its absolute value (default `[true, false]`:
-    /// `|θ|`, so both upright positions count).
+    /// Whether entry `i` is compared by its absolute value (`|θ|`, so that both
+    /// upright positions of a pole count).
     pub absolute: Vec<bool>,
 }
 
-impl Default for SaturatingCost {
-    fn default() -> Self {
+impl SaturatingCost {
+    /// The MC-PILCO reference's cart-pole cost (state `[p, ṗ, θ, θ̇]`):
+    /// `1 − exp(−(|θ| − π)²/3² − p²/1²)`.
+    pub fn mc_pilco_cartpole() -> Self {
         SaturatingCost {
             entries: vec![2, 0],
             target: vec![std::f64::consts::PI, 0.0],
@@ -96,7 +99,7 @@ impl SaturatingCost {
 
 #[typetag::serde]
 impl Cost for SaturatingCost {
-    fn check(&self, spec: &SystemSpec) -> Result<()> {
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         let n = self.entries.len();
         if n == 0 {
             return Err(Error::invalid("entries", "must select at least one state entry"));
@@ -146,6 +149,6 @@ impl Cost for SaturatingCost {
 register_plugin!(PluginInfo {
     kind: "cost",
     name: "SaturatingCost",
-    summary: "MC-PILCO's saturating cost 1 − exp(−Σ ((|x_i| or x_i) − target_i)²/ℓ_i²); default: cart-pole θ, p",
+    summary: "MC-PILCO's saturating cost 1 − exp(−Σ ((|x_i| or x_i) − target_i)²/ℓ_i²); every key required",
     example: "type = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n",
 });

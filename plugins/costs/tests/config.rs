@@ -1,9 +1,15 @@
-//! The costs as config tables: registered examples build and equal the defaults,
-//! missing keys take the paper's values, unknown keys are rejected.
+//! The costs as config tables: registered examples build, every key of a cost is
+//! required (no cost has defaults standing for one robot), unknown keys are rejected.
 
 use ebpilco_api::Cost;
-use ebpilco_api::registry::registered;
-use ebpilco_costs::{IlqrCost, PilcoTipCost, SaturatingCost};
+use ebpilco_api::PluginInfo;
+
+/// The registered plugins, after a use of the costs crate that makes the linker keep
+/// its registrations in this test binary.
+fn registered() -> Vec<&'static PluginInfo> {
+    std::hint::black_box(ebpilco_costs::TipCost::new("tip", Vec::new(), 1.0));
+    ebpilco_api::registry::registered()
+}
 
 #[derive(serde::Deserialize)]
 struct Table {
@@ -14,62 +20,47 @@ fn build(body: &str) -> Result<Box<dyn Cost>, toml::de::Error> {
     toml::from_str::<Table>(&format!("[cost]\n{body}")).map(|t| t.cost)
 }
 
-fn json(cost: &dyn Cost) -> String {
-    serde_json::to_string(cost).unwrap()
-}
+const NAMES: [&str; 3] = ["SaturatingCost", "IlqrCost", "TipCost"];
 
 #[test]
-fn the_three_costs_are_registered_and_their_examples_are_the_defaults() {
-    let defaults: [(&str, Box<dyn Cost>); 3] = [
-        ("SaturatingCost", Box::new(SaturatingCost::default())),
-        ("IlqrCost", Box::new(IlqrCost::default())),
-        ("PilcoTipCost", Box::new(PilcoTipCost::default())),
-    ];
-    for (name, default) in defaults {
+fn the_three_costs_are_registered_and_their_examples_build_and_round_trip() {
+    for name in NAMES {
         let info = registered()
             .into_iter()
             .find(|p| p.kind == "cost" && p.name == name)
             .unwrap_or_else(|| panic!("{name} is not registered"));
         let built = build(info.example).unwrap_or_else(|e| panic!("example of {name}: {e}"));
         assert_eq!(ebpilco_api::registry::type_name_of(built.as_ref()), name);
-        // IlqrCost's example spells out q_final = q, which the default leaves implicit.
-        if name == "IlqrCost" {
-            let mut x = [0.3, -1.0, 2.0, 0.5];
-            for _ in 0..3 {
-                assert_eq!(built.terminal(&x, 1), default.terminal(&x, 1));
-                assert_eq!(built.value(&x, &[1.0]), default.value(&x, &[1.0]));
-                x[2] += 0.7;
-            }
-        } else {
-            assert_eq!(json(built.as_ref()), json(default.as_ref()), "{name}");
-        }
-        // Only the type line: every key takes its default.
-        let bare = build(&format!("type = \"{name}\"\n")).unwrap();
-        assert_eq!(json(bare.as_ref()), json(default.as_ref()), "{name}");
+        let json = serde_json::to_string(built.as_ref()).unwrap();
+        let back: Box<dyn Cost> = serde_json::from_str(&json).unwrap();
+        assert_eq!(serde_json::to_string(back.as_ref()).unwrap(), json, "{name}");
+    }
+}
+
+#[test]
+fn a_bare_type_line_is_refused_naming_a_missing_key() {
+    for (name, key) in [
+        ("SaturatingCost", "entries"),
+        ("IlqrCost", "target"),
+        ("TipCost", "point"),
+    ] {
+        let err = build(&format!("type = \"{name}\"\n"))
+            .err()
+            .unwrap_or_else(|| panic!("{name} accepted a table without its keys"));
+        assert!(
+            err.to_string().contains(&format!("missing field `{key}`")),
+            "{name}: {err}"
+        );
     }
 }
 
 #[test]
 fn unknown_keys_are_rejected() {
-    for name in ["SaturatingCost", "IlqrCost", "PilcoTipCost"] {
-        let err = build(&format!("type = \"{name}\"\nlenghtscales = [1.0]\n"))
+    for name in NAMES {
+        let info = registered().into_iter().find(|p| p.name == name).unwrap();
+        let err = build(&format!("{}lenghtscales = [1.0]\n", info.example))
             .err()
             .unwrap_or_else(|| panic!("{name} accepted a misspelt key"));
         assert!(err.to_string().contains("lenghtscales"), "{err}");
     }
-}
-
-#[test]
-fn a_partial_table_overrides_only_its_keys() {
-    let cost = build("type = \"PilcoTipCost\"\nwidth = 0.5\n").unwrap();
-    let want = PilcoTipCost {
-        width: 0.5,
-        ..PilcoTipCost::default()
-    };
-    assert_eq!(json(cost.as_ref()), json(&want));
-    let cost = build("type = \"IlqrCost\"\nq_final = [1.0, 1.0, 1.0, 1.0]\n").unwrap();
-    assert_eq!(
-        cost.terminal(&[1.0, 0.0, std::f64::consts::PI, 0.0], 1),
-        1.0 - (-1.0f64).exp()
-    );
 }

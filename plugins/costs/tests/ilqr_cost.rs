@@ -16,7 +16,7 @@ fn conforms_to_the_cost_contract() {
     let mut points = sample_points(1, 8, 11);
     points.push((vec![0.1, 0.2, 3.0, -0.3], vec![1.0]));
     points.push((vec![0.0, 0.0, PI, 0.0], vec![0.0]));
-    check_cost(&IlqrCost::default(), &spec, &points);
+    check_cost(&IlqrCost::paper_cartpole(), &spec, &points);
 }
 
 #[test]
@@ -32,7 +32,7 @@ fn conforms_with_a_distinct_terminal_cost_and_two_inputs() {
 
 #[test]
 fn values_follow_the_paper() {
-    let cost = IlqrCost::default();
+    let cost = IlqrCost::paper_cartpole();
     let x_d = [0.0, 0.0, PI, 0.0];
     assert_eq!(cost.value(&x_d, &[0.0]), 0.0);
     assert_eq!(cost.terminal(&x_d, 1), 0.0);
@@ -61,7 +61,7 @@ fn values_follow_the_paper() {
 #[test]
 fn angles_are_not_wrapped() {
     // θ = −π is 2π away from the target, not at it: one basin only.
-    let cost = IlqrCost::default();
+    let cost = IlqrCost::paper_cartpole();
     let c = cost.value(&[0.0, 0.0, -PI, 0.0], &[0.0]);
     let want = 1.0 - (-(2.0 * PI / 6.0).powi(2)).exp();
     assert!((c - want).abs() < 1e-15, "{c} vs {want}");
@@ -72,7 +72,7 @@ fn angles_are_not_wrapped() {
 fn the_terminal_cost_uses_q_final() {
     let cost = IlqrCost {
         q_final: Some(vec![1.0, 50.0, 3.0, 50.0]),
-        ..IlqrCost::default()
+        ..IlqrCost::paper_cartpole()
     };
     let x = [0.5, 0.0, PI, 0.0];
     let t = cost.terminal(&x, 1);
@@ -87,8 +87,8 @@ fn the_terminal_cost_uses_q_final() {
 #[test]
 fn bad_configs_name_their_key() {
     let spec = cartpole_spec();
-    assert!(IlqrCost::default().check(&spec).is_ok());
-    let base = IlqrCost::default();
+    assert!(IlqrCost::paper_cartpole().clone().bind(&spec).is_ok());
+    let base = IlqrCost::paper_cartpole();
     let cases: Vec<(IlqrCost, &str)> = vec![
         (
             IlqrCost {
@@ -148,7 +148,7 @@ fn bad_configs_name_their_key() {
         ),
     ];
     for (cost, key) in cases {
-        let err = cost.check(&spec).expect_err(&format!("{cost:?} accepted"));
+        let err = cost.clone().bind(&spec).expect_err(&format!("{cost:?} accepted"));
         assert_eq!(invalid_key(err), key, "{cost:?}");
     }
 }

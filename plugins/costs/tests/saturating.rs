@@ -22,7 +22,7 @@ fn conforms_to_the_cost_contract() {
     // Near the target, where the Hessian of the exponent dominates, on both sides.
     points.push((vec![0.1, 0.2, 3.0, -0.3], vec![1.0]));
     points.push((vec![-0.1, 0.2, -3.3, 0.3], vec![-1.0]));
-    check_cost(&SaturatingCost::default(), &spec, &points);
+    check_cost(&SaturatingCost::mc_pilco_cartpole(), &spec, &points);
 }
 
 #[test]
@@ -41,7 +41,7 @@ fn conforms_with_general_entries_and_several_inputs() {
 
 #[test]
 fn default_is_the_mc_pilco_cart_pole_cost() {
-    let cost = SaturatingCost::default();
+    let cost = SaturatingCost::mc_pilco_cartpole();
     for (x, u) in sample_points(1, 20, 3) {
         let c = cost.value(&x, &u);
         assert!((c - mc_pilco(&x)).abs() < 1e-15, "{c} vs {}", mc_pilco(&x));
@@ -63,7 +63,7 @@ fn default_is_the_mc_pilco_cart_pole_cost() {
 
 #[test]
 fn the_kink_of_the_absolute_value_has_zero_gradient() {
-    let cost = SaturatingCost::default();
+    let cost = SaturatingCost::mc_pilco_cartpole();
     let e = cost.expand(&[0.5, 0.0, 0.0, 0.0], &[0.0]);
     assert_eq!(e.c_x[2], 0.0, "sign(0) = 0 at θ = 0");
     assert!(e.c_x[0] > 0.0);
@@ -80,7 +80,7 @@ fn the_kink_of_the_absolute_value_has_zero_gradient() {
 
 #[test]
 fn batch_backward_adds_to_its_outputs() {
-    let cost = SaturatingCost::default();
+    let cost = SaturatingCost::mc_pilco_cartpole();
     let points = sample_points(1, 3, 4);
     let x: Vec<f64> = points.iter().flat_map(|p| p.0.clone()).collect();
     let u: Vec<f64> = points.iter().flat_map(|p| p.1.clone()).collect();
@@ -98,8 +98,8 @@ fn batch_backward_adds_to_its_outputs() {
 #[test]
 fn bad_configs_name_their_key() {
     let spec = cartpole_spec();
-    assert!(SaturatingCost::default().check(&spec).is_ok());
-    let base = SaturatingCost::default();
+    assert!(SaturatingCost::mc_pilco_cartpole().clone().bind(&spec).is_ok());
+    let base = SaturatingCost::mc_pilco_cartpole();
     let cases: Vec<(SaturatingCost, &str)> = vec![
         (
             SaturatingCost {
@@ -161,7 +161,7 @@ fn bad_configs_name_their_key() {
         ),
     ];
     for (cost, key) in cases {
-        let err = cost.check(&spec).expect_err(&format!("{cost:?} accepted"));
+        let err = cost.clone().bind(&spec).expect_err(&format!("{cost:?} accepted"));
         assert_eq!(invalid_key(err), key, "{cost:?}");
     }
 }

@@ -29,6 +29,7 @@ fn spec() -> SystemSpec {
                 velocity: 3,
             },
         ],
+        chain: None,
     }
 }
 

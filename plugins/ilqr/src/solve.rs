@@ -41,7 +41,8 @@ impl Ilqr {
                 "iLQR needs a system with at least one input",
             ));
         }
-        cost.check(spec)?;
+        // Binding a copy checks the cost against the model's system.
+        cost.clone_cost().bind(spec)?;
         check_vector("initial state of Ilqr", x0, nx)?;
         if steps == 0 {
             return Err(Error::invalid("steps", "iLQR needs at least one step"));

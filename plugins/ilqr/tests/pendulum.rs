@@ -41,6 +41,7 @@ impl Pendulum {
                     position: 0,
                     velocity: 1,
                 }],
+                chain: None,
             },
             gravity_over_length: 9.81,
             damping: 0.1,
@@ -215,7 +216,7 @@ impl SwingUpCost {
 
 #[typetag::serde]
 impl Cost for SwingUpCost {
-    fn check(&self, spec: &SystemSpec) -> Result<()> {
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         if spec.state_dim() != 2 || spec.input_dim() != 1 {
             return Err(Error::invalid("SwingUpCost", "needs 2 states and 1 input"));
         }

@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Cost, Error, PluginInfo, Result, Stage, TrialContext, TrialOutput, register_plugin};
+use ebpilco_api::{
+    Cost, Error, PluginInfo, Result, Stage, SystemSpec, TrialContext, TrialOutput, register_plugin,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::optimizer::McPilco;
@@ -20,8 +22,8 @@ pub struct McPilcoTrials {
     /// The policy optimiser's settings.
     #[serde(default)]
     pub optimizer: McPilco,
-    /// The cost the policy minimises (default: the MC-PILCO saturating cost).
-    #[serde(default = "default_cost")]
+    /// The cost the policy minimises (required: MC-PILCO's saturating cost on the
+    /// plant's own states, or a tip cost).
     pub cost: Box<dyn Cost>,
     /// Trials done so far (state).
     #[serde(default)]
@@ -32,15 +34,16 @@ fn default_trials() -> usize {
     5
 }
 
-/// By name, so the stage needs no costs-crate type.
-fn default_cost() -> Box<dyn Cost> {
-    serde_json::from_str(r#"{"type":"SaturatingCost"}"#).expect("SaturatingCost is registered")
-}
-
 #[typetag::serde]
 impl Stage for McPilcoTrials {
     fn trials(&self) -> usize {
         self.trials
+    }
+
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
+        self.cost
+            .bind(spec)
+            .map_err(|e| Error::invalid("McPilcoTrials [stages.cost]", e.to_string()))
     }
 
     fn check(&self, model: bool, _optimizer: bool, _cost: bool) -> Result<()> {
@@ -62,7 +65,7 @@ impl Stage for McPilcoTrials {
             .policy
             .as_mut()
             .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [policy] in the config"))?;
-        self.cost.check(ctx.spec)?;
+        self.bind(ctx.spec)?;
 
         let start = Instant::now();
         model.fit(ctx.spec, ctx.data, ctx.observer)?;
@@ -133,5 +136,5 @@ register_plugin!(PluginInfo {
     kind: "stage",
     name: "McPilcoTrials",
     summary: "MC-PILCO: fit the model, optimise the policy on particle rollouts, apply it on the plant",
-    example: "type = \"McPilcoTrials\"\ntrials = 5\n\n[stages.optimizer]\nparticles = 400\nlr = 0.01\nfirst_steps = 2000\nsteps = 4000\n",
+    example: "type = \"McPilcoTrials\"\ntrials = 5\n\n[stages.optimizer]\nparticles = 400\nlr = 0.01\nfirst_steps = 2000\nsteps = 4000\n\n[stages.cost]\ntype = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n",
 });

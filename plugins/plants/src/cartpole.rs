@@ -1,6 +1,7 @@
 //! The MC-PILCO cart-pole as an ODE plant.
 
 use ebpilco_api::error::check_vector;
+use ebpilco_api::kinematics::{ChainJoint, ChainLink, JointMotion, PlanarChain, PlanarPose};
 use ebpilco_api::{Bounds, Error, Plant, PluginInfo, PositionVelocity, Result, SystemSpec, register_plugin};
 use num_dual::{Dual64, DualNum};
 use serde::{Deserialize, Serialize};
@@ -102,6 +103,45 @@ impl CartPoleParams {
                     position: 2,
                     velocity: 3,
                 },
+            ],
+            chain: Some(self.chain()),
+        }
+    }
+
+    /// The cart on its rail and the pole on the cart, with links named as in
+    /// `models/cartpole/cartpole.urdf`: `cart`, `pole` (hinge frame) and `tip` (the
+    /// pole's free end, `pole_length` below the hinge at θ = 0).
+    fn chain(&self) -> PlanarChain {
+        let link = |name: &str, joint: usize, z: f64| ChainLink {
+            name: name.into(),
+            joint: Some(joint),
+            pose: PlanarPose {
+                x: 0.0,
+                z,
+                angle: 0.0,
+            },
+        };
+        PlanarChain {
+            joints: vec![
+                ChainJoint {
+                    name: "cart".into(),
+                    parent: None,
+                    origin: PlanarPose::default(),
+                    motion: JointMotion::Slide { axis: [1.0, 0.0] },
+                    state: 0,
+                },
+                ChainJoint {
+                    name: "pole".into(),
+                    parent: Some(0),
+                    origin: PlanarPose::default(),
+                    motion: JointMotion::Turn { sign: 1.0 },
+                    state: 2,
+                },
+            ],
+            links: vec![
+                link("cart", 0, 0.0),
+                link("pole", 1, 0.0),
+                link("tip", 1, -self.pole_length),
             ],
         }
     }

@@ -7,11 +7,15 @@
 //! ([`num_dual::DualNum`]), so the same code gives values (with `f64`) and exact
 //! derivatives (with dual numbers): see [`CartPoleOde::jacobians`]. The cart-pole is
 //! also an [`ebpilco_api::DynamicsModel`]: the known model, for iLQR on the true system.
+//! [`PlantModel`] makes any plant (a URDF robot too) such a model, with Jacobians by
+//! differences.
 #![warn(missing_docs)]
 
 mod cartpole;
 mod cartpole_model;
 mod integrate;
+mod plant_model;
 
 pub use cartpole::{CartPoleOde, CartPoleParams};
 pub use integrate::rk4_step;
+pub use plant_model::PlantModel;

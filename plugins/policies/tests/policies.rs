@@ -23,6 +23,7 @@ fn cartpole() -> SystemSpec {
                 velocity: 3,
             },
         ],
+        chain: None,
     }
 }
 

@@ -2,10 +2,12 @@
 
 use std::collections::BTreeMap;
 
+use ebpilco_api::kinematics::{ChainJoint, ChainLink, JointMotion, PlanarChain, PlanarPose};
 use ebpilco_api::{Bounds, Error, PositionVelocity, Result, SystemSpec};
+use rapier2d_f64::prelude::{Pose, Vector};
 
 use crate::config::UrdfPlantConfig;
-use crate::model::Model;
+use crate::model::{JointKind, Model};
 
 /// The state and input layout of a plant, checked against its model.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,6 +151,7 @@ impl Layout {
                     velocity: 2 * k + 1,
                 })
                 .collect(),
+            chain: Some(chain(model, &order)),
         };
         spec.check()?;
         Ok(Layout {
@@ -202,4 +205,56 @@ fn names(
             defaults()
         )),
     }
+}
+
+fn planar_pose(pose: Pose) -> PlanarPose {
+    PlanarPose {
+        x: pose.translation.x,
+        z: pose.translation.y,
+        angle: pose.rotation.angle(),
+    }
+}
+
+/// The kinematic chain of `model` with joint coordinates at state indices `2 k` for
+/// the `k`-th joint of `order`. rapier's 2D world is the URDF x–z plane with rapier's
+/// counter-clockwise angle, which is the chain's convention (see `planar`).
+fn chain(model: &Model, order: &[usize]) -> PlanarChain {
+    let moving_joint = |body: usize| model.joints.iter().position(|j| j.child_body == body);
+    let joints = model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(k, j)| {
+            // The child body frame is frame1 · motion · frame2⁻¹; for a hinge frame2 is
+            // the identity, for a slider the turn that aligns rapier's local x with the
+            // URDF axis.
+            let origin = j.frame1 * j.frame2.inverse();
+            let motion = match j.kind {
+                JointKind::Prismatic => {
+                    let axis = j.frame2.transform_vector(Vector::X);
+                    JointMotion::Slide {
+                        axis: [axis.x, axis.y],
+                    }
+                }
+                JointKind::Revolute | JointKind::Continuous => JointMotion::Turn { sign: j.sign },
+            };
+            ChainJoint {
+                name: j.name.clone(),
+                parent: moving_joint(j.parent_body),
+                origin: planar_pose(origin),
+                motion,
+                state: 2 * order.iter().position(|&o| o == k).unwrap_or(0),
+            }
+        })
+        .collect();
+    let links = model
+        .links
+        .iter()
+        .map(|l| ChainLink {
+            name: l.name.clone(),
+            joint: moving_joint(l.body),
+            pose: planar_pose(l.pose),
+        })
+        .collect();
+    PlanarChain { joints, links }
 }

@@ -86,6 +86,20 @@ pub struct Model {
     pub joints: Vec<Joint>,
     /// Names of the fixed joints (folded away), kept for error messages.
     pub fixed_joints: Vec<String>,
+    /// Every URDF link: its name, the body it belongs to and its frame in the body
+    /// frame (links on fixed joints, such as a massless `tip`, included).
+    pub links: Vec<LinkPlace>,
+}
+
+/// Where a URDF link sits: in which body, at which pose in the body frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkPlace {
+    /// The URDF link name.
+    pub name: String,
+    /// Index of its body in [`Model::bodies`].
+    pub body: usize,
+    /// The link frame in the body frame.
+    pub pose: Pose,
 }
 
 /// Mass, first moment and second moment about the body origin, summed over links.
@@ -348,11 +362,25 @@ impl Builder<'_> {
                 "the robot has no prismatic, revolute or continuous joint, so it has no state",
             ));
         }
+        let links = self
+            .robot
+            .links
+            .iter()
+            .zip(&self.place)
+            .filter_map(|(link, place)| {
+                place.map(|(body, pose)| LinkPlace {
+                    name: link.name.clone(),
+                    body,
+                    pose,
+                })
+            })
+            .collect();
         Ok(Model {
             source: self.source.to_string(),
             bodies,
             joints: self.joints,
             fixed_joints: self.fixed_joints,
+            links,
         })
     }
 }

@@ -8,7 +8,7 @@ use crate::cost::Cost;
 use crate::spec::SystemSpec;
 
 /// Checks the [`Cost`] contract at the given `(x, u)` points:
-/// - `check` accepts the spec;
+/// - `bind` accepts the spec (the checks run on a bound copy of `cost`);
 /// - `expand`'s value equals `value`, its gradient and Hessian match
 ///   Richardson-extrapolated central differences of `value` and of `expand`'s
 ///   gradient (norm-wise relative error below 1e-6);
@@ -17,8 +17,11 @@ use crate::spec::SystemSpec;
 /// - `expand_terminal` matches differences of `terminal`;
 /// - the cost survives a JSON round trip.
 pub fn check_cost(cost: &dyn Cost, spec: &SystemSpec, points: &[(Vec<f64>, Vec<f64>)]) {
-    cost.check(spec)
+    let mut bound = cost.clone_cost();
+    bound
+        .bind(spec)
         .unwrap_or_else(|e| panic!("{cost:?} rejects the spec: {e}"));
+    let cost = bound.as_ref();
     let (nx, nu, m) = (spec.state_dim(), spec.input_dim(), points.len());
     assert!(m > 0, "no points to check at");
     for (i, (x, u)) in points.iter().enumerate() {

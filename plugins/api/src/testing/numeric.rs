@@ -37,17 +37,4 @@ pub(crate) fn prior_variance(model: &dyn DynamicsModel, x: &[f64], u: &[f64], nx
     }
 }
 
-/// The derivative of `f` at offset 0 along one coordinate of magnitude `at`, by
-/// Richardson-extrapolated central differences (`(4 D(h/2) − D(h)) / 3`, error
-/// O(h⁴)): the step can then be large (1e-3), so round-off in `f` — a GP mean or
-/// variance is a sum of large cancelling terms when the Gram matrix is
-/// ill-conditioned — is not amplified into the check.
-pub fn richardson(mut f: impl FnMut(f64) -> Vec<f64>, at: f64) -> Vec<f64> {
-    let h = 1e-3 * at.abs().max(1.0);
-    let mut central = |h: f64| -> Vec<f64> {
-        let (p, m) = (f(h), f(-h));
-        p.iter().zip(&m).map(|(a, b)| (a - b) / (2.0 * h)).collect()
-    };
-    let (d1, d2) = (central(h), central(0.5 * h));
-    d1.iter().zip(&d2).map(|(a, b)| (4.0 * b - a) / 3.0).collect()
-}
+pub use crate::differences::richardson;

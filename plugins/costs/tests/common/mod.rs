@@ -2,6 +2,7 @@
 
 #![allow(dead_code)]
 
+use ebpilco_api::kinematics::{ChainJoint, ChainLink, JointMotion, PlanarChain, PlanarPose};
 use ebpilco_api::{Bounds, Error, PositionVelocity, SystemSpec};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -29,9 +30,42 @@ pub fn spec_with_inputs(inputs: &[&str]) -> SystemSpec {
                 velocity: 3,
             },
         ],
+        chain: Some(cartpole_chain(0.5)),
     };
     spec.check().expect("test spec is valid");
     spec
+}
+
+/// A cart sliding along x (state 0) carrying a hinged pole (state 2, θ = 0 hanging
+/// down, +θ toward +x) with a `tip` link `length` below the hinge.
+pub fn cartpole_chain(length: f64) -> PlanarChain {
+    PlanarChain {
+        joints: vec![
+            ChainJoint {
+                name: "cart".into(),
+                parent: None,
+                origin: PlanarPose::default(),
+                motion: JointMotion::Slide { axis: [1.0, 0.0] },
+                state: 0,
+            },
+            ChainJoint {
+                name: "pole".into(),
+                parent: Some(0),
+                origin: PlanarPose::default(),
+                motion: JointMotion::Turn { sign: 1.0 },
+                state: 2,
+            },
+        ],
+        links: vec![ChainLink {
+            name: "tip".into(),
+            joint: Some(1),
+            pose: PlanarPose {
+                x: 0.0,
+                z: -length,
+                angle: 0.0,
+            },
+        }],
+    }
 }
 
 /// Points spread over the state space, every entry at least 0.05 away from 0 (the

@@ -18,6 +18,7 @@ pub fn spec(nx: usize, bounds: &[Bounds]) -> SystemSpec {
         input_bounds: bounds.to_vec(),
         angles: vec![],
         position_velocity: vec![],
+        chain: None,
     }
 }
 
@@ -142,7 +143,7 @@ impl QuadraticCost {
 
 #[typetag::serde]
 impl Cost for QuadraticCost {
-    fn check(&self, spec: &SystemSpec) -> Result<()> {
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         if self.dims() != (spec.state_dim(), spec.input_dim()) || self.q.len() != self.q_final.len() {
             return Err(Error::invalid(
                 "QuadraticCost",

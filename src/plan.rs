@@ -1,0 +1,246 @@
+//! `ebpilco plan`: one trajectory optimisation from the initial-state mean — on the
+//! config's model, or on the known robot itself (`--true-model`, a
+//! [`PlantModel`](ebpilco_plants::PlantModel)) — and, with `--episodes`, the plan's
+//! feedback law run on the plant from noisy initial states: is the task feasible with
+//! this cost, horizon and success window?
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use ebpilco_api::rollout::{closed_loop, sample_x0};
+use ebpilco_api::{Cost, DynamicsModel, Plant, Policy, RolloutSettings, TrajectoryOptimizer};
+use ebpilco_plants::PlantModel;
+use ebpilco_policies::TimeVaryingLinear;
+use serde::Deserialize;
+
+use crate::fsutil::write_atomic;
+use crate::runner::trial_rng;
+use crate::success::SuccessCriterion;
+use crate::table::Table;
+
+/// The tables `ebpilco plan` uses; the other tables of an experiment file are
+/// ignored, so a plan runs from any experiment config.
+#[derive(Debug, Deserialize)]
+pub struct PlanTables {
+    /// The config's seed: the default seed of the episodes.
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// The robot (its spec; with `--true-model` also the model; with `--episodes`
+    /// the system the plan is run on).
+    pub plant: Box<dyn Plant>,
+    /// The model to plan on (unless `--true-model`).
+    #[serde(default)]
+    pub model: Option<Box<dyn DynamicsModel>>,
+    /// The trajectory optimiser.
+    pub optimizer: Option<Box<dyn TrajectoryOptimizer>>,
+    /// The cost it minimises.
+    pub cost: Option<Box<dyn Cost>>,
+    /// Horizon, noise and initial-state spread.
+    #[serde(default)]
+    pub rollout: RolloutSettings,
+    /// Whether the plan (and each episode) solves the task.
+    #[serde(default)]
+    pub success: Option<SuccessCriterion>,
+    /// The cost episodes are scored with.
+    #[serde(default)]
+    pub report_cost: Option<Box<dyn Cost>>,
+}
+
+impl PlanTables {
+    /// Loads the plan's tables of the config at `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        Ok(ebpilco_api::config::load(path)?)
+    }
+}
+
+/// What to plan and how to check it.
+#[derive(Debug, Clone)]
+pub struct PlanOptions {
+    /// Plan CSV; the gains go beside it (`<name>-gains.csv`).
+    pub out: PathBuf,
+    /// Plan on the plant itself instead of the `[model]`.
+    pub true_model: bool,
+    /// Seconds planned beyond the horizon (the episodes use the first `horizon`).
+    pub margin: f64,
+    /// Episodes of the plan's feedback law on the plant (0: none).
+    pub episodes: usize,
+    /// Seed of the episodes' initial states and measurement noise (default: the
+    /// config's seed, else 1).
+    pub seed: Option<u64>,
+}
+
+/// What the episodes gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeReport {
+    /// Episodes that met `[success]`.
+    pub successes: usize,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Mean summed report cost (NaN without `[report_cost]`).
+    pub mean_cost: f64,
+}
+
+/// Plans, writes the plan and its gains, prints a summary, and runs the episodes.
+pub fn plan(mut cfg: PlanTables, opts: &PlanOptions) -> Result<Option<EpisodeReport>> {
+    let spec = cfg.plant.spec();
+    if let Some(s) = &mut cfg.success {
+        s.bind(&spec)?;
+    }
+    if let Some(c) = &mut cfg.report_cost {
+        c.bind(&spec).context("[report_cost]")?;
+    }
+    let (Some(optimizer), Some(cost)) = (&cfg.optimizer, &mut cfg.cost) else {
+        bail!("plan needs [optimizer] and [cost] tables");
+    };
+    cost.bind(&spec).context("[cost]")?;
+    let model: Box<dyn DynamicsModel> = if opts.true_model {
+        Box::new(PlantModel::new(cfg.plant.clone()))
+    } else {
+        match &cfg.model {
+            Some(m) if m.spec().is_some() => m.clone(),
+            Some(_) => bail!(
+                "the [model] has not been fitted; plan on a known model (e.g. type = \"CartPoleOde\"), \
+                 or on the plant itself with --true-model"
+            ),
+            None => bail!("plan needs a [model] table, or --true-model to plan on the plant itself"),
+        }
+    };
+    if !(opts.margin.is_finite() && opts.margin >= 0.0) {
+        bail!(
+            "--margin must be a non-negative number of seconds, got {}",
+            opts.margin
+        );
+    }
+    let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
+    let plan_steps = steps + (opts.margin / spec.dt).round() as usize;
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let start = std::time::Instant::now();
+    let plan = optimizer.optimize(
+        model.as_ref(),
+        cost.as_ref(),
+        &x0,
+        plan_steps,
+        None,
+        &mut ebpilco_api::observer::Silent,
+    )?;
+    let seconds = start.elapsed().as_secs_f64();
+    write_plan(&plan, &spec, &opts.out)?;
+    let horizon_states = &plan.states[..=steps];
+    let verdict = match &cfg.success {
+        Some(s) if s.evaluate(horizon_states, spec.dt) => "meets [success]",
+        Some(_) => "does not meet [success]",
+        None => "not checked (no [success])",
+    };
+    println!(
+        "{} iterations ({}), {seconds:.3} s; nominal trajectory {verdict}",
+        plan.iterations(),
+        plan.stop,
+    );
+    println!(
+        "plan: {}, gains: {}",
+        opts.out.display(),
+        gains_path(&opts.out).display()
+    );
+    println!("cost: {}", plan.cost());
+    if opts.episodes == 0 {
+        return Ok(None);
+    }
+    let Some(success) = &cfg.success else {
+        bail!("--episodes needs a [success] table to count successes");
+    };
+    let policy = TimeVaryingLinear::from_plan(&plan, &spec.input_bounds, optimizer.squashes())?;
+    let nu = spec.input_dim();
+    let (mut successes, mut total_cost) = (0, 0.0);
+    let mut plant = cfg.plant.clone();
+    let seed = opts.seed.or(cfg.seed).unwrap_or(1);
+    for episode in 0..opts.episodes {
+        let mut rng = trial_rng(seed, episode);
+        let x0 = sample_x0(&x0, cfg.rollout.x0_var, &mut rng);
+        let rollout = closed_loop(
+            plant.as_mut(),
+            &x0,
+            steps,
+            cfg.rollout.noise_std,
+            &mut rng,
+            |y, t, _| {
+                let mut u = vec![0.0; nu];
+                policy.act(y, t, &mut u)?;
+                Ok(u)
+            },
+        )
+        .with_context(|| format!("episode {episode}"))?;
+        successes += usize::from(success.evaluate(&rollout.true_states, spec.dt));
+        if let Some(c) = &cfg.report_cost {
+            let zero = vec![0.0; nu];
+            total_cost += rollout
+                .true_states
+                .iter()
+                .enumerate()
+                .map(|(t, x)| c.value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u)))
+                .sum::<f64>();
+        }
+    }
+    let report = EpisodeReport {
+        successes,
+        episodes: opts.episodes,
+        mean_cost: if cfg.report_cost.is_some() {
+            total_cost / opts.episodes as f64
+        } else {
+            f64::NAN
+        },
+    };
+    println!(
+        "feedback law on the plant: {}/{} episodes meet [success] (x0 variance {}, noise std {}, seed {}); mean report cost {:.4}",
+        report.successes, report.episodes, cfg.rollout.x0_var, cfg.rollout.noise_std, seed, report.mean_cost
+    );
+    Ok(Some(report))
+}
+
+fn write_plan(plan: &ebpilco_api::Plan, spec: &ebpilco_api::SystemSpec, out: &Path) -> Result<()> {
+    let time = |t: usize| (t as f64 * spec.dt * 1e9).round() / 1e9;
+    let mut header = vec!["t".to_string()];
+    header.extend(spec.state_names.iter().cloned());
+    header.extend(spec.input_names.iter().cloned());
+    let mut csv = header.join(",") + "\n";
+    for (t, x) in plan.states.iter().enumerate() {
+        let mut cells: Vec<String> = vec![format!("{}", time(t))];
+        cells.extend(x.iter().map(|v| v.to_string()));
+        match plan.inputs.get(t) {
+            Some(u) => cells.extend(u.iter().map(|v| v.to_string())),
+            None => cells.extend(std::iter::repeat_n(String::new(), spec.input_dim())),
+        }
+        csv.push_str(&(cells.join(",") + "\n"));
+    }
+    write_atomic(out, csv.as_bytes())?;
+    let mut gheader = vec!["t".to_string()];
+    for u in &spec.input_names {
+        gheader.push(format!("k_{u}"));
+        gheader.extend(spec.state_names.iter().map(|x| format!("K_{u}_{x}")));
+    }
+    let nx = spec.state_dim();
+    let rows = (0..plan.steps())
+        .map(|t| {
+            let mut row = vec![time(t)];
+            for i in 0..spec.input_dim() {
+                row.push(plan.feedforward[t][i]);
+                row.extend(&plan.gains[t][i * nx..(i + 1) * nx]);
+            }
+            row
+        })
+        .collect();
+    let table = Table {
+        header: gheader,
+        rows,
+    };
+    write_atomic(&gains_path(out), table.to_csv().as_bytes())?;
+    Ok(())
+}
+
+/// `plan.csv` → `plan-gains.csv`.
+pub fn gains_path(plan: &Path) -> PathBuf {
+    let stem = plan
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "plan".into());
+    plan.with_file_name(format!("{stem}-gains.csv"))
+}
