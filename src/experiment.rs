@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use ebpilco_api::config::{self, ConfigError};
+use ebpilco_api::config::{self, ConfigError, Overrides};
 use ebpilco_api::{Cost, DynamicsModel, Plant, Policy, RolloutSettings, Stage, TrajectoryOptimizer};
 
 use crate::success::SuccessCriterion;
@@ -63,9 +63,16 @@ fn default_report_cost() -> Box<dyn Cost> {
 }
 
 impl ExperimentConfig {
-    /// Loads the experiment file at `path` and checks it as a whole ([`Self::check`]).
+    /// Loads the experiment file at `path` (with its `extends` chain) and checks it as
+    /// a whole ([`Self::check`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: Self = config::load(path)?;
+        Self::load_with(path, &Overrides::default())
+    }
+
+    /// [`Self::load`] with command-line overrides (`--plant`, `--set`) on top; see
+    /// [`config::compose`] for the order and the merge rules.
+    pub fn load_with(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
+        let cfg: Self = config::load_with(path, overrides)?;
         cfg.check().map_err(|e| ConfigError {
             file: path.to_path_buf(),
             line: None,

@@ -21,6 +21,7 @@ pub mod plugins;
 pub mod prediction;
 pub mod progress;
 pub mod repeat;
+pub mod run_assets;
 pub mod runner;
 pub mod seeds;
 pub mod simulation;

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use ebpilco::api::config::Overrides;
 use ebpilco::apply::ApplyOptions;
 use ebpilco::compare::{CompareOptions, compare};
 use ebpilco::fsutil::write_atomic;
@@ -24,6 +25,31 @@ struct Cli {
     command: Command,
 }
 
+/// Overrides on top of a config (and its `extends` chain): `--plant`, then `--set`.
+#[derive(Debug, Clone, clap::Args)]
+struct ComposeArgs {
+    /// Use the `[plant]` table of this config instead of the config's own (relative
+    /// paths in it stay relative to that file).
+    #[arg(long, value_name = "PLANT_CONFIG")]
+    plant: Option<PathBuf>,
+    /// Override one value, after `extends` and `--plant` (repeatable, in order). KEY is
+    /// dotted, stages numbered from 1 as in `[[stages]] #4`: `stages.4.optimizer.lr=0.01`,
+    /// `plant.urdf=robot.urdf`, `seed=3`. VALUE is parsed as a TOML value (number, bool,
+    /// array, quoted string), else taken as a bare string. A relative path given here is
+    /// relative to the working directory.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+impl ComposeArgs {
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            plant: self.plant.clone(),
+            set: self.set.clone(),
+        }
+    }
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Simulate the config's plant open loop under a table of inputs.
@@ -40,10 +66,13 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Validate a config and print it back with every default filled in.
+    /// Validate a config and print it back resolved (after `extends`, `--plant` and
+    /// `--set`) with every default filled in.
     Check {
         /// Experiment config.
         config: PathBuf,
+        #[command(flatten)]
+        compose: ComposeArgs,
     },
     /// List the registered plugin types for every trait.
     Plugins {
@@ -71,11 +100,14 @@ enum Command {
         /// steps) and every phase message, to stderr.
         #[arg(long, value_name = "N")]
         log_every: Option<usize>,
+        #[command(flatten)]
+        compose: ComposeArgs,
     },
     /// Run seeds of one or more configs in parallel, then aggregate them.
     ///
-    /// One child process (`ebpilco run`) per seed, each into OUT/<config stem>/seed<N>
-    /// with its output in log.txt there; then everything under OUT is aggregated.
+    /// One child process (`ebpilco run`) per seed, each into OUT/<name>/seed<N> (name:
+    /// --name or the config's file stem) with its output in log.txt there; then
+    /// everything under OUT is aggregated. --plant and --set apply to every seed.
     /// Finished seeds are skipped and partial ones resumed, so an interrupted repeat
     /// loses no finished trial.
     Repeat {
@@ -97,6 +129,12 @@ enum Command {
         /// Only shard i of n (1-based, `i/n`): the seeds at positions p with p % n = i − 1.
         #[arg(long)]
         shard: Option<String>,
+        /// The method's folder name under OUT (default: the config's file stem), so
+        /// that variants of one config (--set, --plant) do not share a folder.
+        #[arg(long)]
+        name: Option<String>,
+        #[command(flatten)]
+        compose: ComposeArgs,
     },
     /// Statistics over seeds of finished runs: summary.json and summary.md.
     ///
@@ -158,6 +196,8 @@ enum Command {
         /// Plan CSV (default: plan.csv); the gains go beside it (`<name>-gains.csv`).
         #[arg(long, default_value = "plan.csv")]
         out: PathBuf,
+        #[command(flatten)]
+        compose: ComposeArgs,
     },
     /// Fit a dynamics model on logged transitions, or predict with a fitted one.
     #[command(subcommand)]
@@ -279,8 +319,8 @@ fn run(cli: Cli) -> Result<()> {
             x0,
             out,
         } => simulate(&config, &inputs, x0.as_deref(), out.as_deref()),
-        Command::Check { config } => {
-            let cfg = ExperimentConfig::load(&config)?;
+        Command::Check { config, compose } => {
+            let cfg = ExperimentConfig::load_with(&config, &compose.overrides())?;
             println!("{}", cfg.to_toml().trim_end());
             Ok(())
         }
@@ -330,8 +370,17 @@ fn run(cli: Cli) -> Result<()> {
             resume,
             max_trials,
             log_every,
-        } => run_experiment(&config, seed, out, resume, max_trials, log_every),
-        Command::Plan { config, out } => plan(&config, &out),
+            compose,
+        } => run_experiment(
+            &config,
+            &compose.overrides(),
+            seed,
+            out,
+            resume,
+            max_trials,
+            log_every,
+        ),
+        Command::Plan { config, out, compose } => plan(&config, &compose.overrides(), &out),
         Command::Repeat {
             configs,
             seeds,
@@ -339,9 +388,13 @@ fn run(cli: Cli) -> Result<()> {
             threads_per_run,
             out,
             shard,
+            name,
+            compose,
         } => {
             let opts = RepeatOptions {
                 configs,
+                name,
+                overrides: compose.overrides(),
                 seeds: parse_seeds(&seeds)?,
                 jobs: jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
                 threads_per_run,
@@ -476,13 +529,14 @@ fn simulate(config: &Path, inputs: &Path, x0: Option<&str>, out: Option<&Path>) 
 
 fn run_experiment(
     config: &Path,
+    overrides: &Overrides,
     seed: Option<u64>,
     out: Option<PathBuf>,
     resume: bool,
     max_trials: Option<usize>,
     log_every: Option<usize>,
 ) -> Result<()> {
-    let mut cfg = ExperimentConfig::load(config)?;
+    let mut cfg = ExperimentConfig::load_with(config, overrides)?;
     if let Some(seed) = seed {
         cfg.seed = seed;
     }
@@ -530,8 +584,8 @@ fn run_experiment(
     Ok(())
 }
 
-fn plan(config: &Path, out: &Path) -> Result<()> {
-    let cfg = ExperimentConfig::load(config)?;
+fn plan(config: &Path, overrides: &Overrides, out: &Path) -> Result<()> {
+    let cfg = ExperimentConfig::load_with(config, overrides)?;
     let spec = cfg.plant.spec();
     let (Some(model), Some(optimizer), Some(cost)) = (&cfg.model, &cfg.optimizer, &cfg.cost) else {
         bail!(

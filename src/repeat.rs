@@ -1,6 +1,7 @@
 //! `ebpilco repeat`: independent seeds of one or more configs, run in parallel as
-//! child processes of this binary (`ebpilco run CONFIG --seed N --out DIR`), each
-//! into its own folder `OUT/<config stem>/seed<N>`, then aggregated.
+//! child processes of this binary (`ebpilco run CONFIG --seed N --out DIR`, with the
+//! repeat's `--plant` and `--set`), each into its own folder `OUT/<name>/seed<N>`
+//! (`--name`, default the config's file stem), then aggregated.
 //!
 //! Child processes rather than threads: each run keeps its own rayon pool, its own
 //! progress, log and exit status, and one crashing run cannot take the others down.
@@ -9,9 +10,10 @@
 //! `repeat` started again loses no finished trial.
 //!
 //! Each seed reads its config when it starts, so `repeat` keeps every config's
-//! text from its own start and refuses to start a seed once the file has changed:
-//! a config edited during a long repeat would otherwise mix two methods under one
-//! name.
+//! resolved document (after `extends`, `--plant` and `--set`) from its own start and
+//! refuses to start a seed once it has changed, whichever file changed it (the config,
+//! a base it extends, the `--plant` file): a config edited during a long repeat would
+//! otherwise mix two methods under one name.
 
 use std::collections::VecDeque;
 use std::fs::OpenOptions;
@@ -23,6 +25,7 @@ use std::sync::{Arc, Mutex, mpsc};
 use anyhow::{Context, Result, bail};
 
 use crate::ExperimentConfig;
+use ebpilco_api::config::{Overrides, compose};
 use crate::seeds::Shard;
 use crate::stats::aggregate::{self, RunStats};
 use crate::stats::discover;
@@ -32,6 +35,10 @@ use crate::stats::discover;
 pub struct RepeatOptions {
     /// Experiment configs, one method each.
     pub configs: Vec<PathBuf>,
+    /// The method's folder name (default: each config's file stem).
+    pub name: Option<String>,
+    /// `--plant` and `--set`, for every config and seed.
+    pub overrides: Overrides,
     /// Seeds of every config.
     pub seeds: Vec<u64>,
     /// Child processes at once.
@@ -48,8 +55,8 @@ pub struct RepeatOptions {
 #[derive(Debug, Clone)]
 struct Job {
     config: PathBuf,
-    /// The config's text when `repeat` started.
-    config_text: Arc<String>,
+    /// The config's resolved document when `repeat` started.
+    resolved: Arc<String>,
     stem: String,
     seed: u64,
     dir: PathBuf,
@@ -70,21 +77,35 @@ fn complete_trials(dir: &Path, total: usize) -> usize {
         .count()
 }
 
-fn read_config(config: &Path) -> Result<String> {
-    std::fs::read_to_string(config).with_context(|| format!("{}: cannot read the config", config.display()))
+/// The resolved document of `config` under `overrides`, as TOML text.
+fn resolved(config: &Path, overrides: &Overrides) -> Result<String> {
+    Ok(compose(config, overrides)?.to_toml())
 }
 
-/// Fails if `config` no longer holds `text` (the text `repeat` started with).
-fn check_unchanged(config: &Path, text: &str) -> Result<()> {
-    if read_config(config)? != text {
+/// Fails if `config` under `overrides` no longer resolves to `text` (what it
+/// resolved to when `repeat` started).
+fn check_unchanged(config: &Path, overrides: &Overrides, text: &str) -> Result<()> {
+    if resolved(config, overrides)? != text {
         bail!(
-            "{} changed after this repeat started; the seeds still to run would use another \
-             config than the finished ones. Restore it, or run the new config with another --out \
-             (or under another file name)",
+            "{} (with the files it extends and the --plant file) changed after this repeat \
+             started; the seeds still to run would use another config than the finished ones. \
+             Restore it, or run the new config with another --out (or --name)",
             config.display()
         );
     }
     Ok(())
+}
+
+/// The method's name: `name` when given (a plain folder name), else the file stem
+/// of `config`.
+pub fn method_name(config: &Path, name: Option<&str>) -> Result<String> {
+    match name {
+        Some(n) if n.is_empty() || n == "." || n == ".." || n.contains(['/', '\\']) => {
+            bail!("--name {n:?}: must be a plain folder name")
+        }
+        Some(n) => Ok(n.to_string()),
+        None => config_stem(config),
+    }
 }
 
 /// The file stem of `config` (the method's name).
@@ -112,13 +133,14 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
     let mut stems: Vec<String> = Vec::new();
     for config in &opts.configs {
         // Every config is checked before any work starts.
-        let cfg = ExperimentConfig::load(config)?;
-        let config_text = Arc::new(read_config(config)?);
+        let cfg = ExperimentConfig::load_with(config, &opts.overrides)?;
+        let resolved = Arc::new(resolved(config, &opts.overrides)?);
         let total: usize = cfg.stages.iter().map(|s| s.trials()).sum();
-        let stem = config_stem(config)?;
+        let stem = method_name(config, opts.name.as_deref())?;
         if stems.contains(&stem) {
             bail!(
-                "two configs are named {stem}: their runs would share {}",
+                "two runs are named {stem}: their seeds would share {}; give them different \
+                 file names or run them separately with --name",
                 opts.out.join(&stem).display()
             );
         }
@@ -128,7 +150,7 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
             let done = complete_trials(&dir, total);
             let job = Job {
                 config: config.clone(),
-                config_text: config_text.clone(),
+                resolved: resolved.clone(),
                 stem: stem.clone(),
                 seed,
                 dir,
@@ -192,7 +214,7 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
             let (queue, exe) = (&queue, &exe);
             scope.spawn(move || {
                 while let Some(job) = next_job(queue) {
-                    let outcome = run_child(exe, &job, opts.threads_per_run);
+                    let outcome = run_child(exe, &job, opts);
                     if tx.send((job, outcome)).is_err() {
                         break;
                     }
@@ -242,9 +264,10 @@ fn next_job(queue: &Mutex<VecDeque<Job>>) -> Option<Job> {
 }
 
 /// Runs one seed as `ebpilco run`, its output appended to `log.txt` in its folder.
-fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
+fn run_child(exe: &Path, job: &Job, opts: &RepeatOptions) -> Outcome {
+    let threads = opts.threads_per_run;
     let attempt = || -> Result<Outcome> {
-        check_unchanged(&job.config, &job.config_text)?;
+        check_unchanged(&job.config, &opts.overrides, &job.resolved)?;
         std::fs::create_dir_all(&job.dir).with_context(|| format!("creating {}", job.dir.display()))?;
         let log_path = job.dir.join("log.txt");
         let mut log = OpenOptions::new()
@@ -261,6 +284,12 @@ fn run_child(exe: &Path, job: &Job, threads: usize) -> Outcome {
             .arg(&job.dir);
         if job.resume {
             cmd.arg("--resume");
+        }
+        if let Some(plant) = &opts.overrides.plant {
+            cmd.arg("--plant").arg(plant);
+        }
+        for assignment in &opts.overrides.set {
+            cmd.arg("--set").arg(assignment);
         }
         stop_with_parent(&mut cmd);
         let path = std::env::current_exe().map_or_else(|_| "?".into(), |p| p.display().to_string());
@@ -343,17 +372,46 @@ mod tests {
     fn a_config_changed_during_a_repeat_is_refused() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("method.toml");
+        let none = Overrides::default();
         std::fs::write(&path, "seed = 1\n").unwrap();
-        let text = read_config(&path).unwrap();
-        check_unchanged(&path, &text).unwrap();
+        let text = resolved(&path, &none).unwrap();
+        check_unchanged(&path, &none, &text).unwrap();
+        // A comment does not change the document.
+        std::fs::write(&path, "# the same\nseed = 1\n").unwrap();
+        check_unchanged(&path, &none, &text).unwrap();
         std::fs::write(&path, "seed = 2\n").unwrap();
-        let err = format!("{:#}", check_unchanged(&path, &text).unwrap_err());
+        let err = format!("{:#}", check_unchanged(&path, &none, &text).unwrap_err());
         assert!(
-            err.contains("method.toml changed after this repeat started"),
+            err.contains("method.toml (with the files it extends and the --plant file) changed"),
             "{err}"
         );
         std::fs::remove_file(&path).unwrap();
-        let err = format!("{:#}", check_unchanged(&path, &text).unwrap_err());
+        let err = format!("{:#}", check_unchanged(&path, &none, &text).unwrap_err());
         assert!(err.contains("method.toml: cannot read the config"), "{err}");
+    }
+
+    /// A base file or a --plant file that changes is noticed like the config itself.
+    #[test]
+    fn a_changed_base_or_plant_file_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = dir.path().join("base.toml");
+        let variant = dir.path().join("variant.toml");
+        let plant = dir.path().join("plant.toml");
+        std::fs::write(&base, "seed = 1\n").unwrap();
+        std::fs::write(&variant, "extends = \"base.toml\"\n").unwrap();
+        std::fs::write(&plant, "[plant]\ntype = \"CartPoleOde\"\n").unwrap();
+        let overrides = Overrides {
+            plant: Some(plant.clone()),
+            set: vec!["rollout.horizon=2.0".into()],
+        };
+        let text = resolved(&variant, &overrides).unwrap();
+        assert!(text.contains("seed = 1") && text.contains("horizon = 2.0"), "{text}");
+        check_unchanged(&variant, &overrides, &text).unwrap();
+        std::fs::write(&base, "seed = 2\n").unwrap();
+        assert!(check_unchanged(&variant, &overrides, &text).is_err());
+        std::fs::write(&base, "seed = 1\n").unwrap();
+        check_unchanged(&variant, &overrides, &text).unwrap();
+        std::fs::write(&plant, "[plant]\ntype = \"CartPoleOde\"\npole_length = 0.6\n").unwrap();
+        assert!(check_unchanged(&variant, &overrides, &text).is_err());
     }
 }

@@ -5,7 +5,8 @@
 //!
 //! Run folder:
 //! ```text
-//! config.toml              the resolved config (seed included)
+//! config.toml              the resolved config (seed included; after extends, --plant, --set)
+//! cartpole.urdf            a copy of each file the plant read (named relatively in config.toml)
 //! summary.json             {"seed", "config", "seconds", "trials": [...]}, rewritten after each trial
 //! trial_003/trajectory.csv t, true states, measured states (measured_*), inputs (blank on the last row)
 //! trial_003/rollout.json   the same, bit-exact, for --resume
@@ -28,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::experiment::ExperimentConfig;
 use crate::fsutil::write_atomic;
+use crate::run_assets;
 use crate::table::Table;
 
 /// One trial's entry in `summary.json`.
@@ -142,6 +144,9 @@ impl Runner {
         observer: &mut dyn Observer,
     ) -> Result<Summary> {
         std::fs::create_dir_all(&self.out).map_err(io(&self.out))?;
+        // The folder keeps copies of the plant's files and its config names them
+        // relatively: no path of this machine ends up in config.toml or summary.json.
+        let assets = run_assets::relocate(self.config.plant.as_mut())?;
         let config_toml =
             toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
         let config_json =
@@ -158,12 +163,16 @@ impl Runner {
         let mut next = 0;
         if resume {
             next = self.restore(&mut summary, &mut data, &mut shared, &mut stages)?;
+            if next > 0 {
+                run_assets::check_unchanged(&self.out, &assets)?;
+            }
         }
         if next > 0 {
             observer.message(&format!("resuming after {next} complete trial(s)"));
         } else {
             // A fresh run, or a resume with no complete trial to continue from (a run
             // killed during its first trial): start as new.
+            run_assets::write(&self.out, &assets)?;
             write_atomic(&self.out.join("config.toml"), config_toml.as_bytes())?;
             if let Some(policy) = &self.config.policy {
                 // The policy's own random stream: after every trial's.

@@ -8,7 +8,13 @@
 //!
 //! Relative paths inside a config (a plant's URDF file, say) are relative to the
 //! directory of the config file; plugins resolve them with [`resolve_path`] while
-//! they are being deserialised.
+//! they are being deserialised. A config may build on another one (`extends`) and be
+//! overridden from the command line; see [`compose`] for how such documents are
+//! merged and where their relative paths point.
+
+mod compose;
+
+pub use compose::{Composed, Overrides, compose};
 
 use std::cell::RefCell;
 use std::fmt;
@@ -43,7 +49,8 @@ pub fn resolve_path(path: &Path) -> PathBuf {
 /// A config that could not be read or turned into plugins.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
-    /// The config file (or `<string>` for in-memory sources).
+    /// The config file the value came from (`<string>` for in-memory sources,
+    /// `--set KEY` for a value given on the command line).
     pub file: PathBuf,
     /// 1-based line of the problem, where known.
     pub line: Option<usize>,
@@ -78,18 +85,16 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// Reads `path` and deserialises it as a `C`, resolving relative paths inside it
-/// against the file's directory.
+/// Reads `path` (following its `extends` chain, see [`compose`]) and deserialises it
+/// as a `C`, resolving relative paths inside it against the directory of the file
+/// that wrote them.
 pub fn load<C: DeserializeOwned>(path: &Path) -> Result<C, ConfigError> {
-    let src = std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.to_path_buf(),
-        line: None,
-        table: String::new(),
-        key: None,
-        message: format!("cannot read the config file: {e}"),
-    })?;
-    let dir = path.parent().unwrap_or(Path::new("."));
-    with_base_dir(dir, || from_toml_str(&src, path))
+    load_with(path, &Overrides::default())
+}
+
+/// [`load`] with command-line overrides (`--plant`, `--set`) applied on top.
+pub fn load_with<C: DeserializeOwned>(path: &Path, overrides: &Overrides) -> Result<C, ConfigError> {
+    compose(path, overrides)?.deserialize()
 }
 
 /// Deserialises TOML source `src` (read from `file`, used in messages) as a `C`.
@@ -101,8 +106,8 @@ pub fn from_toml_str<C: DeserializeOwned>(src: &str, file: &Path) -> Result<C, C
     Err(locate::<C>(src, file, &err))
 }
 
-/// One step of a path to a table: a key, or an index into an array of tables.
-#[derive(Debug, Clone, PartialEq)]
+/// One step of a path to a table: a key, or an index (0-based) into an array.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
 enum Seg {
     Key(String),
     Index(usize),
@@ -143,7 +148,16 @@ fn headers(src: &str) -> Vec<Header> {
             .split('.')
             .map(|k| k.trim().trim_matches('"').to_string())
             .collect();
-        let mut path: Vec<Seg> = keys.iter().cloned().map(Seg::Key).collect();
+        // `[stages.optimizer]` after `[[stages]]` belongs to the latest stage.
+        let mut path: Vec<Seg> = Vec::new();
+        for (n, key) in keys.iter().enumerate() {
+            path.push(Seg::Key(key.clone()));
+            let prefix = keys[..=n].join(".");
+            let is_parent = n + 1 < keys.len();
+            if is_parent && let Some((_, count)) = array_counts.iter().find(|(k, _)| *k == prefix) {
+                path.push(Seg::Index(count - 1));
+            }
+        }
         let shown = if is_array {
             let full = keys.join(".");
             let n = match array_counts.iter_mut().find(|(k, _)| *k == full) {
@@ -168,6 +182,27 @@ fn headers(src: &str) -> Vec<Header> {
         });
     }
     out
+}
+
+/// The path of the table whose body holds line `line` (1-based) of `src`; empty at
+/// the top level.
+fn table_path_at(src: &str, line: usize) -> Vec<Seg> {
+    headers(src)
+        .into_iter()
+        .rev()
+        .find(|h| h.line <= line)
+        .map(|h| h.path)
+        .unwrap_or_default()
+}
+
+/// The key written at the start of line `line` (1-based) of `src` (`key = ...`).
+fn key_on_line(src: &str, line: usize) -> Option<String> {
+    let text = src.lines().nth(line.checked_sub(1)?)?.trim_start();
+    if text.starts_with('[') {
+        return None;
+    }
+    let (k, _) = text.split_once('=')?;
+    Some(k.trim().trim_matches('"').to_string())
 }
 
 fn line_of_offset(src: &str, offset: usize) -> usize {
@@ -261,7 +296,11 @@ fn locate_in_tables<C: DeserializeOwned>(src: &str, mut out: ConfigError) -> Con
     };
     let hs = headers(src);
     let Some(header) = hs.iter().rev().find(|h| h.line <= line).cloned() else {
-        return out; // a top-level key: toml's own span is exact
+        // A top-level key: toml's own span is exact.
+        if out.key.is_none() {
+            out.key = key_on_line(src, line);
+        }
+        return out;
     };
     out.table = header.shown.clone();
     if header.line == line {
@@ -276,10 +315,7 @@ fn locate_in_tables<C: DeserializeOwned>(src: &str, mut out: ConfigError) -> Con
         }
     } else if out.key.is_none() {
         // Error on a key line of a plain table: the key is at the start of that line.
-        let text = src.lines().nth(line - 1).unwrap_or("");
-        if let Some((k, _)) = text.split_once('=') {
-            out.key = Some(k.trim().trim_matches('"').to_string());
-        }
+        out.key = key_on_line(src, line);
     }
     out
 }

@@ -1,5 +1,7 @@
 //! The [`Plant`] trait: the system being controlled.
 
+use std::path::PathBuf;
+
 use crate::error::Result;
 use crate::spec::SystemSpec;
 
@@ -41,6 +43,29 @@ pub trait Plant: std::fmt::Debug + Send {
 
     /// A boxed copy, current state included.
     fn clone_plant(&self) -> Box<dyn Plant>;
+
+    /// The files the plant was built from besides its config table (a URDF, say),
+    /// as the paths they were read from. A run folder keeps a copy of each beside
+    /// its `config.toml`, so that the folder alone rebuilds the plant, wherever it is
+    /// moved (see [`relocate_assets`](Self::relocate_assets)). Default: none.
+    fn asset_files(&self) -> Vec<PathBuf> {
+        Vec::new()
+    }
+
+    /// Makes the plant serialise `names[i]` (a path relative to the config it is
+    /// written into) as the path of `asset_files()[i]`; the plant itself, already
+    /// built, does not change. Errors if `names` does not match the assets. Default:
+    /// a plant without assets accepts only an empty list.
+    fn relocate_assets(&mut self, names: &[PathBuf]) -> Result<()> {
+        if names.is_empty() {
+            Ok(())
+        } else {
+            Err(crate::Error::invalid(
+                "relocate_assets",
+                format!("the plant has no asset files, got {} name(s)", names.len()),
+            ))
+        }
+    }
 }
 
 impl Clone for Box<dyn Plant> {

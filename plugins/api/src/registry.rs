@@ -28,7 +28,8 @@ pub fn registered() -> Vec<&'static PluginInfo> {
     all
 }
 
-/// Registers a plugin type for `ebpilco plugins` and the example test.
+/// Registers a plugin type for `ebpilco plugins` and the example test (or, given a
+/// [`PathKeys`], its path-valued keys).
 ///
 /// ```ignore
 /// ebpilco_api::register_plugin!(PluginInfo {
@@ -43,6 +44,37 @@ macro_rules! register_plugin {
     ($info:expr) => {
         $crate::inventory::submit! { $info }
     };
+}
+
+/// The keys of a plugin's table that hold file paths (a plant's URDF, say).
+///
+/// A relative path in a config is relative to the file that wrote it. When configs
+/// are composed (`extends`, `--plant`, `--set`, see [`crate::config::compose`]) the
+/// value may come from a file in another folder, or from the command line (relative
+/// to the working directory); the composer makes the relative values of these keys
+/// absolute against their own origin before the plugin sees them. Register one with
+/// [`register_plugin!`]:
+///
+/// ```ignore
+/// ebpilco_api::register_plugin!(PathKeys { name: "UrdfPlant", keys: &["urdf"] });
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct PathKeys {
+    /// The `type = "..."` name of the plugin.
+    pub name: &'static str,
+    /// Its top-level keys whose values are paths.
+    pub keys: &'static [&'static str],
+}
+
+inventory::collect!(PathKeys);
+
+/// The path-valued keys registered for plugin type `name` (none for most plugins).
+pub fn path_keys(name: &str) -> Vec<&'static str> {
+    inventory::iter::<PathKeys>
+        .into_iter()
+        .filter(|p| p.name == name)
+        .flat_map(|p| p.keys.iter().copied())
+        .collect()
 }
 
 /// The `type = "..."` name of a plugin object, read from its serialised form

@@ -51,6 +51,12 @@ mod world;
 pub use config::{DEFAULT_DT, DEFAULT_GRAVITY, DEFAULT_SUBSTEPS, UrdfPlantConfig};
 pub use plant::UrdfPlant;
 
+// `urdf` is a path: relative to the file (or `--set`) that wrote it.
+ebpilco_api::register_plugin!(ebpilco_api::registry::PathKeys {
+    name: "UrdfPlant",
+    keys: &["urdf"],
+});
+
 ebpilco_api::register_plugin!(ebpilco_api::PluginInfo {
     kind: "plant",
     name: "UrdfPlant",

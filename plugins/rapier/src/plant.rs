@@ -26,15 +26,18 @@ use crate::world::{Settings, World};
 ///
 /// A deserialised `UrdfPlant` is always fully built (the URDF is read and checked
 /// while the config is loaded); it serialises back to its config, except that
-/// `urdf` becomes the absolute path of the file that was read: a run folder's
-/// `config.toml` then loads from any folder, not only beside the original config.
+/// `urdf` becomes the absolute path of the file that was read, so the config loads
+/// from any folder. A run folder instead keeps a copy of the URDF and names it
+/// relatively ([`Plant::asset_files`], [`Plant::relocate_assets`]).
 #[derive(Debug, Deserialize)]
 #[serde(try_from = "UrdfPlantConfig")]
 pub struct UrdfPlant {
     config: UrdfPlantConfig,
     /// The URDF file actually read (absolute when it was read from a file); what
-    /// `urdf` serialises as.
+    /// `urdf` serialises as, unless [`Plant::relocate_assets`] renamed it.
     resolved: std::path::PathBuf,
+    /// The file the URDF was read from (`None`: built from text).
+    read_from: Option<std::path::PathBuf>,
     model: Model,
     layout: Layout,
     /// The simulation that holds the current state (with Richardson extrapolation:
@@ -63,6 +66,7 @@ impl UrdfPlant {
         // Absolute, so that the serialised config does not depend on the working
         // directory or on where it is written (a run folder's config.toml).
         plant.resolved = std::fs::canonicalize(&path).unwrap_or(path);
+        plant.read_from = Some(plant.resolved.clone());
         Ok(plant)
     }
 
@@ -79,6 +83,7 @@ impl UrdfPlant {
         let n = model.joints.len();
         Ok(UrdfPlant {
             resolved: config.urdf.clone(),
+            read_from: None,
             config,
             model,
             layout,
@@ -281,6 +286,28 @@ impl Plant for UrdfPlant {
         Ok(x)
     }
 
+    fn asset_files(&self) -> Vec<std::path::PathBuf> {
+        self.read_from.iter().cloned().collect()
+    }
+
+    fn relocate_assets(&mut self, names: &[std::path::PathBuf]) -> Result<()> {
+        match (&self.read_from, names) {
+            (Some(_), [name]) => {
+                self.resolved = name.clone();
+                Ok(())
+            }
+            (None, []) => Ok(()),
+            _ => Err(Error::invalid(
+                "UrdfPlant::relocate_assets",
+                format!(
+                    "expected {} name(s), one per asset file, got {}",
+                    self.read_from.iter().count(),
+                    names.len()
+                ),
+            )),
+        }
+    }
+
     fn clone_plant(&self) -> Box<dyn Plant> {
         let (world, coarse) = self
             .worlds_at_state()
@@ -288,6 +315,7 @@ impl Plant for UrdfPlant {
         Box::new(UrdfPlant {
             config: self.config.clone(),
             resolved: self.resolved.clone(),
+            read_from: self.read_from.clone(),
             model: self.model.clone(),
             layout: self.layout.clone(),
             world,
