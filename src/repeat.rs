@@ -25,10 +25,10 @@ use std::sync::{Arc, Mutex, mpsc};
 use anyhow::{Context, Result, bail};
 
 use crate::ExperimentConfig;
-use ebpilco_api::config::{Overrides, compose};
 use crate::seeds::Shard;
 use crate::stats::aggregate::{self, RunStats};
 use crate::stats::discover;
+use ebpilco_api::config::{Overrides, compose};
 
 /// What `repeat` runs and where.
 #[derive(Debug, Clone)]
@@ -405,7 +405,10 @@ mod tests {
             set: vec!["rollout.horizon=2.0".into()],
         };
         let text = resolved(&variant, &overrides).unwrap();
-        assert!(text.contains("seed = 1") && text.contains("horizon = 2.0"), "{text}");
+        assert!(
+            text.contains("seed = 1") && text.contains("horizon = 2.0"),
+            "{text}"
+        );
         check_unchanged(&variant, &overrides, &text).unwrap();
         std::fs::write(&base, "seed = 2\n").unwrap();
         assert!(check_unchanged(&variant, &overrides, &text).is_err());

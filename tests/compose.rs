@@ -41,7 +41,12 @@ fn the_pretraining_variants_are_the_base_with_one_key_changed() {
         assert!(variant.contains(&format!("method = \"{method}\"")), "{variant}");
         assert_eq!(variant, stdout(&ebpilco(&["check", s(&by_hand)])), "{file}");
         let set = format!("stages.3.method={method}");
-        let from_set = stdout(&ebpilco(&["check", "models/cartpole/eb-mc-pilco.toml", "--set", &set]));
+        let from_set = stdout(&ebpilco(&[
+            "check",
+            "models/cartpole/eb-mc-pilco.toml",
+            "--set",
+            &set,
+        ]));
         assert_eq!(variant, from_set);
     }
 }
@@ -88,7 +93,10 @@ fn check_prints_the_layers_in_order() {
         text.contains("pole_length = 0.8\n") && text.contains("cart_mass = 0.5\n"),
         "{text}"
     );
-    assert!(text.contains("horizon = 0.5\n") && text.contains("trials = 2\n"), "{text}");
+    assert!(
+        text.contains("horizon = 0.5\n") && text.contains("trials = 2\n"),
+        "{text}"
+    );
     let text = stdout(&ebpilco(&[
         "check",
         s(&variant),
@@ -106,7 +114,10 @@ fn errors_name_the_base_file_or_the_set_key() {
     write(
         tmp.path(),
         "base.toml",
-        &TINY.replace("type = \"CartPoleOde\"\n", "type = \"CartPoleOde\"\npole_mass = \"heavy\"\n"),
+        &TINY.replace(
+            "type = \"CartPoleOde\"\n",
+            "type = \"CartPoleOde\"\npole_mass = \"heavy\"\n",
+        ),
     );
     let variant = write(tmp.path(), "variant.toml", "extends = \"base.toml\"\nseed = 2\n");
     let err = stderr(&ebpilco(&["check", s(&variant)]));
@@ -125,12 +136,26 @@ fn errors_name_the_base_file_or_the_set_key() {
             "--set rollout.horizon: table [rollout] key `horizon`: invalid type: string \"long\"",
         ),
         ("seed.x=1", "--set seed.x: `seed` holds an integer 1, not a table"),
-        ("stages.2.trials=1", "--set stages.2.trials: there is no [[stages]] #2: the base has 1"),
+        (
+            "stages.2.trials=1",
+            "--set stages.2.trials: there is no [[stages]] #2: the base has 1",
+        ),
     ] {
         let err = stderr(&ebpilco(&["check", s(&ok), "--set", set]));
         assert!(err.contains(expected), "{set}: {err}");
         assert!(!err.contains("panicked"), "{err}");
     }
+    // Inside a plugin's sub-table (reported by the plugin at its stage's header).
+    let err = stderr(&ebpilco(&[
+        "check",
+        "models/cartpole/mc-pilco.toml",
+        "--set",
+        "stages.2.optimizer.lrr=0.01",
+    ]));
+    assert!(
+        err.contains("--set stages.2.optimizer.lrr: table [[stages]] #2 key `lrr`: unknown field `lrr`"),
+        "{err}"
+    );
     // plan and run take the same overrides.
     let err = stderr(&ebpilco(&[
         "plan",
@@ -143,7 +168,10 @@ fn errors_name_the_base_file_or_the_set_key() {
     assert!(err.contains("--set seed: key `seed`"), "{err}");
     let cycle = write(tmp.path(), "cycle.toml", "extends = \"cycle.toml\"\n");
     let err = stderr(&ebpilco(&["check", s(&cycle)]));
-    assert!(err.contains("cycle.toml:1: key `extends`: extends cycle:"), "{err}");
+    assert!(
+        err.contains("cycle.toml:1: key `extends`: extends cycle:"),
+        "{err}"
+    );
 }
 
 /// A run of a config whose base (in another folder) names the URDF relatively: the
@@ -176,7 +204,10 @@ fn a_run_folder_holds_the_resolved_config_and_its_urdf() {
     let check = stdout(&ebpilco(&args));
     let absolute = std::fs::canonicalize(robots.join("cartpole.urdf")).unwrap();
     let absolute = format!("urdf = \"{}\"", absolute.display());
-    assert!(check.contains(&absolute) && check.contains("max_iterations = 30"), "{check}");
+    assert!(
+        check.contains(&absolute) && check.contains("max_iterations = 30"),
+        "{check}"
+    );
     let mut args = vec!["run", s(&variant), "--out", s(&run)];
     args.extend(set);
     stdout(&ebpilco(&args));
@@ -200,7 +231,10 @@ fn a_run_folder_holds_the_resolved_config_and_its_urdf() {
     std::fs::rename(&run, &moved).unwrap();
     std::fs::remove_dir_all(&robots).unwrap();
     let text = stdout(&ebpilco(&["apply", s(&moved), "--episodes", "1"]));
-    assert!(text.contains("policy of trial 0 on the run's own plant"), "{text}");
+    assert!(
+        text.contains("policy of trial 0 on the run's own plant"),
+        "{text}"
+    );
     // --resume from the folder's own config recognises it (nothing left to run).
     let again = stdout(&ebpilco(&[
         "run",
@@ -252,7 +286,9 @@ fn repeat_names_the_method_folder_and_passes_the_overrides_on() {
         assert!(dir.join("cartpole.urdf").is_file());
         let log = read(&dir.join("log.txt"));
         assert!(
-            log.contains("\"--plant\" \"models/cartpole/simulate-rapier.toml\" \"--set\" \"rollout.horizon=0.25\""),
+            log.contains(
+                "\"--plant\" \"models/cartpole/simulate-rapier.toml\" \"--set\" \"rollout.horizon=0.25\""
+            ),
             "{log}"
         );
         assert!(!read(&dir.join("summary.json")).contains(ROOT));
@@ -273,8 +309,18 @@ fn repeat_names_the_method_folder_and_passes_the_overrides_on() {
     ]));
     assert!(err.contains("two runs are named same"), "{err}");
     let err = stderr(&ebpilco(&[
-        "repeat", s(&cfg), "--seeds", "1", "--out", s(&other), "--name", "a/b",
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1",
+        "--out",
+        s(&other),
+        "--name",
+        "a/b",
     ]));
-    assert!(err.contains("--name \"a/b\": must be a plain folder name"), "{err}");
+    assert!(
+        err.contains("--name \"a/b\": must be a plain folder name"),
+        "{err}"
+    );
     assert!(!other.exists());
 }

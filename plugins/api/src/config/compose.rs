@@ -160,7 +160,12 @@ impl Composed {
         if let Some(k) = &key {
             path.push(Seg::Key(k.clone()));
         }
-        let origin = origin_of(&self.layer.origins, &path);
+        let origin = self
+            .layer
+            .origins
+            .get(&path)
+            .or_else(|| nested_key(&self.layer.origins, &path))
+            .or_else(|| origin_of(&self.layer.origins, &path));
         let (file, line) = match origin.map(|o| &o.source) {
             Some(Source::File(f)) => (f.clone(), origin.and_then(|o| o.line)),
             Some(Source::Set(k)) => (PathBuf::from(format!("--set {k}")), None),
@@ -268,7 +273,14 @@ fn extend(file: &Path, mut own: Layer, chain: &mut Vec<PathBuf>) -> Result<Layer
     };
     let at = vec![Seg::Key("extends".into())];
     let line = own.origins.remove(&at).and_then(|o| o.line);
-    let fail = |message: String| error(Source::File(file.to_path_buf()), line, Some("extends".into()), message);
+    let fail = |message: String| {
+        error(
+            Source::File(file.to_path_buf()),
+            line,
+            Some("extends".into()),
+            message,
+        )
+    };
     let Value::String(name) = extends else {
         return Err(fail(format!(
             "must be the path of the base config (a string), got {}",
@@ -348,8 +360,14 @@ fn merge_indexed(
     for (number, value) in over {
         op.push(Seg::Key(number.clone()));
         let line = oo.get(op).and_then(|o| o.line);
-        let index = element_index(name, &number, base.len())
-            .map_err(|m| error(Source::File(file.to_path_buf()), line, Some(format!("{name}.{number}")), m))?;
+        let index = element_index(name, &number, base.len()).map_err(|m| {
+            error(
+                Source::File(file.to_path_buf()),
+                line,
+                Some(format!("{name}.{number}")),
+                m,
+            )
+        })?;
         bp.push(Seg::Index(index));
         match (&mut base[index], value) {
             (Value::Table(b), Value::Table(o)) => merge_table(b, o, bp, op, bo, oo, file)?,
@@ -392,6 +410,24 @@ fn origin_of<'a>(origins: &'a Origins, path: &[Seg]) -> Option<&'a Origin> {
     (0..=path.len()).rev().find_map(|n| origins.get(&path[..n]))
 }
 
+/// For `table.key` not itself in `origins` (a plugin table reports an error in one
+/// of its sub-tables at the table, or toml at the array holding it), the origin of
+/// the one `key` nested below `table`, else below the nearest table above it.
+fn nested_key<'a>(origins: &'a Origins, path: &[Seg]) -> Option<&'a Origin> {
+    let (key, table) = path.split_last()?;
+    for n in (0..=table.len()).rev() {
+        let within = &table[..n];
+        let mut found = origins
+            .range(within.to_vec()..)
+            .take_while(|(k, _)| k.starts_with(within))
+            .filter(|(k, _)| k.len() >= n + 2 && k.last() == Some(key));
+        if let Some(first) = found.next() {
+            return found.next().is_none().then_some(first.1);
+        }
+    }
+    None
+}
+
 /// A `--set` value: a TOML value if it parses as one, else the text itself.
 fn parse_value(text: &str) -> Value {
     if !text.contains(['\n', '\r'])
@@ -418,7 +454,9 @@ fn apply_set(layer: &mut Layer, assignment: &str) -> Result<(), ConfigError> {
     let fail = |message: String| error(Source::Set(key.to_string()), None, None, message);
     let segs: Vec<&str> = key.split('.').map(str::trim).collect();
     if segs.iter().any(|s| s.is_empty()) {
-        return Err(fail("a key is dotted names (and 1-based numbers), none of them empty".into()));
+        return Err(fail(
+            "a key is dotted names (and 1-based numbers), none of them empty".into(),
+        ));
     }
     let mut path = Vec::new();
     set_in_table(&mut layer.doc, &segs, parse_value(text.trim()), &mut path).map_err(fail)?;
@@ -446,7 +484,13 @@ fn set_in_table(table: &mut Table, segs: &[&str], value: Value, path: &mut Vec<S
     set_in_value(slot, first, rest, value, path)
 }
 
-fn set_in_value(slot: &mut Value, name: &str, segs: &[&str], value: Value, path: &mut Vec<Seg>) -> Result<(), String> {
+fn set_in_value(
+    slot: &mut Value,
+    name: &str,
+    segs: &[&str],
+    value: Value,
+    path: &mut Vec<Seg>,
+) -> Result<(), String> {
     match slot {
         Value::Table(t) => set_in_table(t, segs, value, path),
         Value::Array(items) => {

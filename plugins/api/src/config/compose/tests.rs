@@ -80,17 +80,21 @@ fn override_order_is_base_file_plant_set() {
     assert!(at(&d, "plant").as_table().unwrap().get("length").is_none());
     assert_eq!(at(&d, "plant.mass").as_float(), Some(5.0));
     assert_eq!(at(&d, "seed").as_integer(), Some(3));
-    let plant_only = Overrides {
-        set: vec![],
-        ..both
-    };
-    assert_eq!(at(&doc(&variant, &plant_only), "plant.mass").as_float(), Some(4.0));
+    let plant_only = Overrides { set: vec![], ..both };
+    assert_eq!(
+        at(&doc(&variant, &plant_only), "plant.mass").as_float(),
+        Some(4.0)
+    );
 }
 
 #[test]
 fn chains_of_extends_across_folders() {
     let dir = tempfile::tempdir().unwrap();
-    write(dir.path(), "common/root.toml", "seed = 7\nname = \"root\"\nlevel = 0\n");
+    write(
+        dir.path(),
+        "common/root.toml",
+        "seed = 7\nname = \"root\"\nlevel = 0\n",
+    );
     write(
         dir.path(),
         "common/mid.toml",
@@ -132,7 +136,11 @@ fn a_cycle_names_its_files() {
     );
     assert!(e.message.contains("m.toml extends"), "{e}");
     let number = write(dir.path(), "n.toml", "extends = 3\n");
-    assert!(err(&number, &Overrides::default()).message.contains("got integer"));
+    assert!(
+        err(&number, &Overrides::default())
+            .message
+            .contains("got integer")
+    );
 }
 
 #[test]
@@ -165,9 +173,21 @@ fn stages_are_overridden_by_their_1_based_number() {
             .contains("there is no [[stages]] #3: the base has 2 (numbered from 1, #1 to #2)"),
         "{e}"
     );
-    let zero = write(dir.path(), "zero.toml", "extends = \"base.toml\"\nstages.0.trials = 1\n");
-    assert!(err(&zero, &Overrides::default()).message.contains("no [[stages]] #0"));
-    let word = write(dir.path(), "word.toml", "extends = \"base.toml\"\nstages.last.trials = 1\n");
+    let zero = write(
+        dir.path(),
+        "zero.toml",
+        "extends = \"base.toml\"\nstages.0.trials = 1\n",
+    );
+    assert!(
+        err(&zero, &Overrides::default())
+            .message
+            .contains("no [[stages]] #0")
+    );
+    let word = write(
+        dir.path(),
+        "word.toml",
+        "extends = \"base.toml\"\nstages.last.trials = 1\n",
+    );
     assert!(err(&word, &Overrides::default()).message.contains("1-based"));
 
     // A whole [[stages]] array replaces the base's.
@@ -222,8 +242,16 @@ fn bad_set_keys_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let base = write(dir.path(), "base.toml", BASE);
     let cases = [
-        ("seed.x=1", "--set seed.x", "`seed` holds an integer 1, not a table"),
-        ("stages.3.trials=1", "--set stages.3.trials", "there is no [[stages]] #3"),
+        (
+            "seed.x=1",
+            "--set seed.x",
+            "`seed` holds an integer 1, not a table",
+        ),
+        (
+            "stages.3.trials=1",
+            "--set stages.3.trials",
+            "there is no [[stages]] #3",
+        ),
         ("plant..mass=1", "--set plant..mass", "none of them empty"),
         ("seed", "--set seed", "expected KEY=VALUE"),
     ];
@@ -291,8 +319,15 @@ fn deserialisation_errors_name_the_file_or_set_key_that_wrote_the_value() {
     assert!(e.message.contains("invalid type: string \"heavy\""), "{e}");
 
     // Fixed by the variant: the error is gone and the variant's value is used.
-    let fixed = write(dir.path(), "fixed.toml", "extends = \"sub/base.toml\"\nplant.mass = 2.0\n");
-    let d: Doc = compose(&fixed, &Overrides::default()).unwrap().deserialize().unwrap();
+    let fixed = write(
+        dir.path(),
+        "fixed.toml",
+        "extends = \"sub/base.toml\"\nplant.mass = 2.0\n",
+    );
+    let d: Doc = compose(&fixed, &Overrides::default())
+        .unwrap()
+        .deserialize()
+        .unwrap();
     assert_eq!(d.plant.mass, 2.0);
 
     let base = write(dir.path(), "base.toml", BASE);
@@ -301,7 +336,11 @@ fn deserialisation_errors_name_the_file_or_set_key_that_wrote_the_value() {
     assert_eq!(d.stages[1].optimizer.as_ref().unwrap().lr, 0.5);
     for (arg, key, message) in [
         ("stages.2.optimizer.lrr=0.5", "lrr", "unknown field `lrr`"),
-        ("stages.2.optimizer.lr=fast", "lr", "invalid type: string \"fast\", expected f64"),
+        (
+            "stages.2.optimizer.lr=fast",
+            "lr",
+            "invalid type: string \"fast\", expected f64",
+        ),
         ("seed=-1", "seed", "expected u64"),
         ("plant.colour=1", "colour", "unknown field `colour`"),
     ] {
@@ -315,10 +354,44 @@ fn deserialisation_errors_name_the_file_or_set_key_that_wrote_the_value() {
         assert!(e.message.contains(message), "{arg}: {e}");
         assert!(e.to_string().starts_with(&format!("--set {k}:")), "{e}");
     }
+    // A plugin table reports errors of its sub-tables at its own header; the key is
+    // still traced to the sub-table's value (here an unknown key given by --set).
+    // (An internally tagged enum buffers its table as typetag does.)
+    #[derive(Debug, Deserialize)]
+    #[serde(tag = "type")]
+    #[allow(dead_code)]
+    enum Tagged {
+        S1 { trials: u32 },
+        S2 { trials: u32, optimizer: Optimizer },
+    }
+    #[derive(Debug, Deserialize)]
+    #[allow(dead_code)]
+    struct Checked {
+        stages: Vec<Tagged>,
+    }
+    let ok: Checked = compose(&base, &set(&["seed=2"])).unwrap().deserialize().unwrap();
+    assert!(matches!(ok.stages[1], Tagged::S2 { trials: 2, .. }));
+    let e = compose(&base, &set(&["stages.2.optimizer.lrr=1"]))
+        .unwrap()
+        .deserialize::<Checked>()
+        .unwrap_err();
+    assert_eq!(e.file, PathBuf::from("--set stages.2.optimizer.lrr"), "{e}");
+    let e = compose(
+        &write(dir.path(), "lrr.toml", &format!("{BASE}lrr = 1\n")),
+        &set(&["seed=1"]),
+    )
+    .unwrap()
+    .deserialize::<Checked>()
+    .unwrap_err();
+    assert_eq!((e.line, e.key.as_deref()), (Some(19), Some("lrr")), "{e}");
+
     // A key of the base file, after an unrelated --set: still the base's line.
     let unknown = BASE.replace("length = 2.0", "lenght = 2.0");
     let typo = write(dir.path(), "typo.toml", &unknown);
-    let e = compose(&typo, &set(&["seed=2"])).unwrap().deserialize::<Doc>().unwrap_err();
+    let e = compose(&typo, &set(&["seed=2"]))
+        .unwrap()
+        .deserialize::<Doc>()
+        .unwrap_err();
     assert!(e.file.ends_with("typo.toml") && e.line == Some(7), "{e}");
     assert_eq!(e.key.as_deref(), Some("lenght"));
 }
@@ -333,7 +406,8 @@ fn path_keys_resolve_against_the_file_or_working_directory_that_wrote_them() {
     );
     let top = write(dir.path(), "exp/top.toml", "extends = \"../robots/base.toml\"\n");
     let d = doc(&top, &Overrides::default());
-    let want = std::path::absolute(dir.path().join("robots/robot.urdf")).unwrap();
+    // Joined as written (`..` is left to the file system, which knows symlinks).
+    let want = std::path::absolute(dir.path().join("exp/../robots/robot.urdf")).unwrap();
     assert_eq!(at(&d, "plant.file").as_str(), want.to_str());
     // Only declared keys are paths.
     assert_eq!(at(&d, "plant.other").as_str(), Some("robot.urdf"));
@@ -361,7 +435,11 @@ fn path_keys_resolve_against_the_file_or_working_directory_that_wrote_them() {
 #[test]
 fn a_plain_file_is_deserialised_from_its_own_text() {
     let dir = tempfile::tempdir().unwrap();
-    let base = write(dir.path(), "base.toml", &BASE.replace("seed = 1", "seed = \"one\""));
+    let base = write(
+        dir.path(),
+        "base.toml",
+        &BASE.replace("seed = 1", "seed = \"one\""),
+    );
     let composed = compose(&base, &Overrides::default()).unwrap();
     assert!(composed.plain.is_some());
     let e = composed.deserialize::<Doc>().unwrap_err();
