@@ -31,7 +31,8 @@ pub const MAX_SUBSTEPS: usize = 100_000;
 /// Only `urdf` is required. Serialising gives back the table as written (with the
 /// defaults of `dt`, `substeps` and `gravity` filled in), so it rebuilds the same
 /// plant from the same file. (A serialised [`UrdfPlant`](crate::UrdfPlant) writes
-/// `urdf` as the absolute path it read instead.)
+/// `urdf` as the absolute path it read instead, except in a run folder, which keeps
+/// a copy of the URDF and names it relatively.)
 ///
 /// ```toml
 /// [plant]
