@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use ebpilco_api::config::{self, ConfigError};
+use ebpilco_api::config::{self, ConfigError, Overrides};
 use ebpilco_api::{Cost, DynamicsModel, Plant, Policy, RolloutSettings, Stage, TrajectoryOptimizer};
 
 use crate::success::SuccessCriterion;
@@ -57,9 +57,16 @@ fn default_seed() -> u64 {
 }
 
 impl ExperimentConfig {
-    /// Loads the experiment file at `path` and checks it as a whole ([`Self::check`]).
+    /// Loads the experiment file at `path` (with its `extends` chain) and checks it as
+    /// a whole ([`Self::bind`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let mut cfg: Self = config::load(path)?;
+        Self::load_with(path, &Overrides::default())
+    }
+
+    /// [`Self::load`] with command-line overrides (`--plant`, `--set`) on top; see
+    /// [`config::compose`] for the order and the merge rules.
+    pub fn load_with(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
+        let mut cfg: Self = config::load_with(path, overrides)?;
         cfg.bind().map_err(|e| ConfigError {
             file: path.to_path_buf(),
             line: None,

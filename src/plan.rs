@@ -47,9 +47,10 @@ pub struct PlanTables {
 }
 
 impl PlanTables {
-    /// Loads the plan's tables of the config at `path`.
-    pub fn load(path: &Path) -> Result<Self> {
-        Ok(ebpilco_api::config::load(path)?)
+    /// Loads the plan's tables of the config at `path` (with its `extends` chain) and
+    /// the command line's `--plant`/`--set` overrides.
+    pub fn load_with(path: &Path, overrides: &ebpilco_api::config::Overrides) -> Result<Self> {
+        Ok(ebpilco_api::config::load_with(path, overrides)?)
     }
 }
 
