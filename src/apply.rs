@@ -155,17 +155,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
             },
         )
         .with_context(|| format!("episode {episode}"))?;
-        let zero = vec![0.0; nu];
-        let cost: f64 = rollout
-            .true_states
-            .iter()
-            .enumerate()
-            .map(|(t, x)| {
-                cfg.report_cost
-                    .value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u))
-            })
-            .sum();
-        costs.push(cost);
+        costs.push(rollout.cost_sum(cfg.report_cost.as_ref()));
         successes.push(cfg.success.evaluate(&rollout.true_states, spec.dt));
     }
     Ok(ApplyReport {

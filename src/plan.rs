@@ -172,13 +172,7 @@ pub fn plan(mut cfg: PlanTables, opts: &PlanOptions) -> Result<Option<EpisodeRep
         .with_context(|| format!("episode {episode}"))?;
         successes += usize::from(success.evaluate(&rollout.true_states, spec.dt));
         if let Some(c) = &cfg.report_cost {
-            let zero = vec![0.0; nu];
-            total_cost += rollout
-                .true_states
-                .iter()
-                .enumerate()
-                .map(|(t, x)| c.value(x, rollout.inputs.get(t).map_or(&zero[..], |u| u)))
-                .sum::<f64>();
+            total_cost += rollout.cost_sum(c.as_ref());
         }
     }
     let report = EpisodeReport {

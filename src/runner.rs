@@ -286,17 +286,7 @@ impl Runner {
         let dir = self.trial_dir(trial);
         std::fs::create_dir_all(&dir).map_err(io(&dir))?;
         let r = &out.rollout;
-        let nu = self.spec.input_dim();
-        let cost: f64 = r
-            .true_states
-            .iter()
-            .enumerate()
-            .map(|(t, x)| {
-                self.config
-                    .report_cost
-                    .value(x, r.inputs.get(t).map_or(&vec![0.0; nu][..], |u| u))
-            })
-            .sum();
+        let cost = r.cost_sum(self.config.report_cost.as_ref());
         let success = self.config.success.evaluate(&r.true_states, self.spec.dt);
         let entry = TrialSummary {
             trial,

@@ -19,6 +19,10 @@ fn read(p: &Path) -> String {
 
 /// One random trial of half a second: a run of a few milliseconds.
 const TINY: &str = "[plant]\ntype = \"CartPoleOde\"\n\n[rollout]\nhorizon = 0.5\n\n\
+                    [report_cost]\ntype = \"TipCost\"\npoint = \"tip\"\n\
+                    target = [0.0, 0.0, 3.141592653589793, 0.0]\nwidth = 0.25\n\n\
+                    [success]\nwindow = 0.25\n[[success.conditions]]\nstate = \"theta\"\n\
+                    target_deg = 180.0\ntolerance_deg = 10.0\n\n\
                     [[stages]]\ntype = \"RandomExploration\"\ntrials = 1\n";
 
 /// The variants in the repository resolve to the base with their one key changed.

@@ -18,6 +18,19 @@ pub struct Rollout {
     pub inputs: Vec<Vec<f64>>,
 }
 
+impl Rollout {
+    /// The trial's cost: `cost` summed over the true states, each with the input
+    /// applied at it (zero input at the final state, which has none).
+    pub fn cost_sum(&self, cost: &dyn crate::Cost) -> f64 {
+        let zero = vec![0.0; self.inputs.first().map_or(0, Vec::len)];
+        self.true_states
+            .iter()
+            .enumerate()
+            .map(|(t, x)| cost.value(x, self.inputs.get(t).map_or(&zero[..], |u| u)))
+            .sum()
+    }
+}
+
 /// How rollouts on the plant are run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
