@@ -104,17 +104,19 @@ impl ExperimentConfig {
                 ),
             ));
         }
+        let tables = ebpilco_api::Tables {
+            model: self.model.is_some(),
+            optimizer: self.optimizer.is_some(),
+            cost: self.cost.is_some(),
+            policy: self.policy.is_some(),
+        };
         for (i, stage) in self.stages.iter_mut().enumerate() {
             let table = format!("[[stages]] #{}", i + 1);
             stage
                 .bind(&spec)
                 .map_err(|e| ebpilco_api::Error::invalid(table.clone(), e.to_string()))?;
             stage
-                .check(
-                    self.model.is_some(),
-                    self.optimizer.is_some(),
-                    self.cost.is_some(),
-                )
+                .check(tables)
                 .map_err(|e| ebpilco_api::Error::invalid(table, e.to_string()))?;
         }
         Ok(())

@@ -10,9 +10,12 @@ use common::{ebpilco, stderr, stdout, write};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+/// One random trial.
+const RANDOM_STAGE: &str = "[[stages]]\ntype = \"RandomExploration\"\ntrials = 1\n";
+
 /// `models/pendubot/base.toml` without its `[table]` (and the sub-tables under it,
-/// such as `[[success.conditions]]`), plus one stage, written beside a copy of the URDF.
-fn without_table(dir: &Path, table: &str) -> std::path::PathBuf {
+/// such as `[[success.conditions]]`), plus `stages`, written beside a copy of the URDF.
+fn without_table(dir: &Path, table: &str, stages: &str) -> std::path::PathBuf {
     let base = std::fs::read_to_string(Path::new(ROOT).join("models/pendubot/base.toml")).unwrap();
     let mut text = String::new();
     let mut dropping = false;
@@ -30,7 +33,8 @@ fn without_table(dir: &Path, table: &str) -> std::path::PathBuf {
             text.push('\n');
         }
     }
-    text.push_str("\n[[stages]]\ntype = \"RandomExploration\"\ntrials = 1\n");
+    text.push('\n');
+    text.push_str(stages);
     std::fs::copy(
         Path::new(ROOT).join("models/pendubot/pendubot.urdf"),
         dir.join("pendubot.urdf"),
@@ -43,7 +47,7 @@ fn without_table(dir: &Path, table: &str) -> std::path::PathBuf {
 fn a_config_without_its_task_tables_is_refused_naming_the_table() {
     let dir = tempfile::tempdir().unwrap();
     for table in ["success", "report_cost"] {
-        let cfg = without_table(dir.path(), table);
+        let cfg = without_table(dir.path(), table, RANDOM_STAGE);
         let text = std::fs::read_to_string(&cfg).unwrap();
         assert!(!text.contains(&format!("[{table}]")), "{text}");
         let err = stderr(&ebpilco(&["check", cfg.to_str().unwrap()]));
@@ -56,6 +60,28 @@ fn a_config_without_its_task_tables_is_refused_naming_the_table() {
             "the missing table is a top-level one: {err}"
         );
     }
+}
+
+#[test]
+fn a_policy_stage_without_a_policy_is_refused_before_any_trial() {
+    let dir = tempfile::tempdir().unwrap();
+    let stages = format!(
+        "{RANDOM_STAGE}\n[[stages]]\ntype = \"McPilcoTrials\"\ntrials = 1\n\
+         [stages.cost]\ntype = \"TipCost\"\npoint = \"tip\"\ntarget = [3.14159, 0.0, 0.0, 0.0]\nwidth = 0.5\n"
+    );
+    let cfg = without_table(dir.path(), "policy", &stages);
+    let out = dir.path().join("run");
+    let err = stderr(&ebpilco(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("[[stages]] #2") && err.contains("McPilcoTrials: needs [policy]"),
+        "{err}"
+    );
+    assert!(!out.join("trial_000").exists(), "refused before the first trial");
 }
 
 #[test]

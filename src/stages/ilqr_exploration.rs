@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Error, PluginInfo, Policy, Result, Stage, TrialContext, TrialOutput, register_plugin};
+use ebpilco_api::{
+    Error, PluginInfo, Policy, Result, Stage, Tables, TrialContext, TrialOutput, register_plugin,
+};
 use ebpilco_policies::TimeVaryingLinear;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -79,18 +81,8 @@ impl Stage for IlqrExploration {
         self.trials
     }
 
-    fn check(&self, model: bool, optimizer: bool, cost: bool) -> Result<()> {
-        let missing: Vec<&str> = [(model, "[model]"), (optimizer, "[optimizer]"), (cost, "[cost]")]
-            .into_iter()
-            .filter(|(has, _)| !has)
-            .map(|(_, t)| t)
-            .collect();
-        if !missing.is_empty() {
-            return Err(Error::invalid(
-                "IlqrExploration",
-                format!("needs {} in the config", missing.join(", ")),
-            ));
-        }
+    fn check(&self, tables: Tables) -> Result<()> {
+        tables.require("IlqrExploration", &["[model]", "[optimizer]", "[cost]"], "")?;
         if self.trials == 0
             || !(self.decay >= 0.0
                 && self.noise_fraction.is_finite()

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use ebpilco_api::{
     BayesianPretrain, Demonstrations, DynamicsModel, Error, PluginInfo, Policy, Preparation, PretrainMethod,
-    Result, Stage, TrialContext, TrialOutput, register_plugin,
+    Result, Stage, Tables, TrialContext, TrialOutput, register_plugin,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand::Rng;
@@ -122,13 +122,12 @@ impl Stage for PretrainPolicy {
         0
     }
 
-    fn check(&self, model: bool, optimizer: bool, _cost: bool) -> Result<()> {
-        if !(model && optimizer) {
-            return Err(Error::invalid(
-                "PretrainPolicy",
-                "needs [model] and [optimizer] (it replays the last iLQR plan on the model)",
-            ));
-        }
+    fn check(&self, tables: Tables) -> Result<()> {
+        tables.require(
+            "PretrainPolicy",
+            &["[model]", "[optimizer]", "[policy]"],
+            "it replays the last iLQR plan on the model and fits the policy to it",
+        )?;
         if self.trajectories == 0 {
             return Err(Error::invalid(
                 "PretrainPolicy",

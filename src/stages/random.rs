@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Error, PluginInfo, Result, Stage, TrialContext, TrialOutput, register_plugin};
+use ebpilco_api::{Error, PluginInfo, Result, Stage, Tables, TrialContext, TrialOutput, register_plugin};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +28,7 @@ impl Stage for RandomExploration {
         self.trials
     }
 
-    fn check(&self, _model: bool, _optimizer: bool, _cost: bool) -> Result<()> {
+    fn check(&self, _tables: Tables) -> Result<()> {
         if self.trials == 0 {
             return Err(Error::invalid("trials", "must be at least 1"));
         }

@@ -47,7 +47,7 @@ pub use policy::{BayesianPretrain, Demonstrations, Dropout, Policy, PretrainMeth
 pub use registry::PluginInfo;
 pub use rollout::{Rollout, RolloutSettings};
 pub use spec::{Bounds, PositionVelocity, SystemSpec};
-pub use stage::{Preparation, Shared, Stage, TrialContext, TrialOutput};
+pub use stage::{Preparation, Shared, Stage, Tables, TrialContext, TrialOutput};
 pub use trajectory::{Plan, TrajectoryOptimizer};
 
 /// Re-exported so that [`register_plugin!`] works in crates that do not depend on

@@ -23,6 +23,65 @@ pub struct Shared {
     pub policy: Option<Box<dyn Policy>>,
 }
 
+/// Which of an experiment's optional tables are present, for [`Stage::check`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Tables {
+    /// `[model]`.
+    pub model: bool,
+    /// `[optimizer]`.
+    pub optimizer: bool,
+    /// `[cost]`.
+    pub cost: bool,
+    /// `[policy]`.
+    pub policy: bool,
+}
+
+impl Tables {
+    /// Every table present.
+    pub const ALL: Tables = Tables {
+        model: true,
+        optimizer: true,
+        cost: true,
+        policy: true,
+    };
+
+    /// An error naming `stage` and each of `needed` (`"[model]"`, `"[optimizer]"`,
+    /// `"[cost]"`, `"[policy]"`) that is absent, with `why` appended when given.
+    ///
+    /// ```
+    /// use ebpilco_api::stage::Tables;
+    /// let tables = Tables { model: true, ..Tables::default() };
+    /// assert!(tables.require("Mine", &["[model]"], "").is_ok());
+    /// let err = tables.require("Mine", &["[model]", "[policy]"], "").unwrap_err();
+    /// assert!(err.to_string().contains("needs [policy]"));
+    /// ```
+    pub fn require(&self, stage: &str, needed: &[&str], why: &str) -> Result<()> {
+        let missing: Vec<&str> = needed
+            .iter()
+            .copied()
+            .filter(|table| match *table {
+                "[model]" => !self.model,
+                "[optimizer]" => !self.optimizer,
+                "[cost]" => !self.cost,
+                "[policy]" => !self.policy,
+                _ => true,
+            })
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        let why = if why.is_empty() {
+            String::new()
+        } else {
+            format!(" ({why})")
+        };
+        Err(crate::error::Error::invalid(
+            stage,
+            format!("needs {} in the config{why}", missing.join(", ")),
+        ))
+    }
+}
+
 /// Everything a stage may use for one trial.
 pub struct TrialContext<'a> {
     /// Global trial index (0 for the first trial of the run).
@@ -110,8 +169,9 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
         Ok(())
     }
 
-    /// Checks, before any work starts, that the experiment has what the stage needs.
-    fn check(&self, has_model: bool, has_optimizer: bool, has_cost: bool) -> Result<()>;
+    /// Checks, before any work starts, that the experiment has the tables the stage
+    /// needs (see [`Tables::require`]) and that the stage's own settings are valid.
+    fn check(&self, tables: Tables) -> Result<()>;
 
     /// Runs one trial.
     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput>;

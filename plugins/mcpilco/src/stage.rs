@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
 use ebpilco_api::{
-    Cost, Error, PluginInfo, Result, Stage, SystemSpec, TrialContext, TrialOutput, register_plugin,
+    Cost, Error, PluginInfo, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput, register_plugin,
 };
 use serde::{Deserialize, Serialize};
 
@@ -46,10 +46,8 @@ impl Stage for McPilcoTrials {
             .map_err(|e| Error::invalid("McPilcoTrials [stages.cost]", e.to_string()))
     }
 
-    fn check(&self, model: bool, _optimizer: bool, _cost: bool) -> Result<()> {
-        if !model {
-            return Err(Error::invalid("McPilcoTrials", "needs [model] in the config"));
-        }
+    fn check(&self, tables: Tables) -> Result<()> {
+        tables.require("McPilcoTrials", &["[model]", "[policy]"], "")?;
         if self.trials == 0 {
             return Err(Error::invalid("McPilcoTrials", "trials must be at least 1"));
         }
