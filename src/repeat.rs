@@ -292,10 +292,12 @@ fn run_child(exe: &Path, job: &Job, opts: &RepeatOptions) -> Outcome {
             cmd.arg("--set").arg(assignment);
         }
         stop_with_parent(&mut cmd);
-        let path = std::env::current_exe().map_or_else(|_| "?".into(), |p| p.display().to_string());
+        // The version, not the executable's path: run folders are committed and must
+        // not hold a machine's absolute paths.
         writeln!(
             log,
-            "$ {cmd:?} (RAYON_NUM_THREADS={threads}; repeat started from {path})"
+            "$ {cmd:?} (RAYON_NUM_THREADS={threads}; ebpilco {})",
+            env!("CARGO_PKG_VERSION")
         )
         .with_context(|| format!("writing {}", log_path.display()))?;
         let status = cmd
