@@ -7,10 +7,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use ebpilco_api::Policy;
-use ebpilco_api::rollout::{closed_loop, sample_x0};
 use serde::Serialize;
 
-use crate::runner::trial_rng;
+use crate::episodes::Episodes;
 use crate::stats::discover;
 use crate::stats::percentile::percentile;
 use crate::{ExperimentConfig, PlantTable};
@@ -136,28 +135,17 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
     let x_mean = cfg.rollout.mean(&plant.rest_state());
     let seed = opts.seed.unwrap_or(cfg.seed);
-    let nu = spec.input_dim();
-    let (mut costs, mut successes) = (Vec::new(), Vec::new());
-    for episode in 0..opts.episodes {
-        // Episode k draws from stream k of the seed, like trial k of a run.
-        let mut rng = trial_rng(seed, episode);
-        let x0 = sample_x0(&x_mean, cfg.rollout.x0_var, &mut rng);
-        let rollout = closed_loop(
-            plant.as_mut(),
-            &x0,
-            steps,
-            cfg.rollout.noise_std,
-            &mut rng,
-            |y, t, _| {
-                let mut u = vec![0.0; nu];
-                policy.act(y, t, &mut u)?;
-                Ok(u)
-            },
-        )
-        .with_context(|| format!("episode {episode}"))?;
-        costs.push(rollout.cost_sum(cfg.report_cost.as_ref()));
-        successes.push(cfg.success.evaluate(&rollout.true_states, spec.dt));
+    let episodes = Episodes {
+        x_mean: &x_mean,
+        settings: &cfg.rollout,
+        steps,
+        seed,
+        success: &cfg.success,
+        report_cost: Some(cfg.report_cost.as_ref()),
     }
+    .run(plant.as_mut(), policy.as_ref(), opts.episodes)?;
+    let costs: Vec<f64> = episodes.iter().map(|e| e.cost).collect();
+    let successes: Vec<bool> = episodes.iter().map(|e| e.success).collect();
     Ok(ApplyReport {
         run: dir.display().to_string(),
         trial,

@@ -14,6 +14,7 @@
 pub mod apply;
 pub mod bench;
 pub mod compare;
+pub mod episodes;
 pub mod experiment;
 pub mod fsutil;
 pub mod model_io;

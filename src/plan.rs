@@ -7,14 +7,13 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Cost, DynamicsModel, Plant, Policy, RolloutSettings, TrajectoryOptimizer};
+use ebpilco_api::{Cost, DynamicsModel, Plant, RolloutSettings, TrajectoryOptimizer};
 use ebpilco_plants::PlantModel;
 use ebpilco_policies::TimeVaryingLinear;
 use serde::Deserialize;
 
+use crate::episodes::Episodes;
 use crate::fsutil::write_atomic;
-use crate::runner::trial_rng;
 use crate::success::SuccessCriterion;
 use crate::table::Table;
 
@@ -150,39 +149,23 @@ pub fn plan(mut cfg: PlanTables, opts: &PlanOptions) -> Result<Option<EpisodeRep
         bail!("--episodes needs a [success] table to count successes");
     };
     let policy = TimeVaryingLinear::from_plan(&plan, &spec.input_bounds, optimizer.squashes())?;
-    let nu = spec.input_dim();
-    let (mut successes, mut total_cost) = (0, 0.0);
     let mut plant = cfg.plant.clone();
     let seed = opts.seed.or(cfg.seed).unwrap_or(1);
-    for episode in 0..opts.episodes {
-        let mut rng = trial_rng(seed, episode);
-        let x0 = sample_x0(&x0, cfg.rollout.x0_var, &mut rng);
-        let rollout = closed_loop(
-            plant.as_mut(),
-            &x0,
-            steps,
-            cfg.rollout.noise_std,
-            &mut rng,
-            |y, t, _| {
-                let mut u = vec![0.0; nu];
-                policy.act(y, t, &mut u)?;
-                Ok(u)
-            },
-        )
-        .with_context(|| format!("episode {episode}"))?;
-        successes += usize::from(success.evaluate(&rollout.true_states, spec.dt));
-        if let Some(c) = &cfg.report_cost {
-            total_cost += rollout.cost_sum(c.as_ref());
-        }
+    let episodes = Episodes {
+        x_mean: &x0,
+        settings: &cfg.rollout,
+        steps,
+        seed,
+        success,
+        report_cost: cfg.report_cost.as_deref(),
     }
+    .run(plant.as_mut(), &policy, opts.episodes)?;
+    let successes = episodes.iter().filter(|e| e.success).count();
     let report = EpisodeReport {
         successes,
         episodes: opts.episodes,
-        mean_cost: if cfg.report_cost.is_some() {
-            total_cost / opts.episodes as f64
-        } else {
-            f64::NAN
-        },
+        // NaN without a report cost: each episode's cost is then NaN.
+        mean_cost: episodes.iter().map(|e| e.cost).sum::<f64>() / opts.episodes as f64,
     };
     println!(
         "feedback law on the plant: {}/{} episodes meet [success] (x0 variance {}, noise std {}, seed {}); mean report cost {:.4}",
