@@ -625,8 +625,9 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
     let ModelTable { plant, mut model } = ModelTable::load(config)?;
     let spec = plant.spec();
     let transitions = model_io::read_transitions(data, &spec)?;
+    let mut seen = ebpilco::api::observer::Recorder::default();
     let report = model
-        .fit(&spec, &transitions, &mut ebpilco::api::observer::Silent)
+        .fit(&spec, &transitions, &mut seen)
         .with_context(|| {
             format!(
                 "fitting the [model] of {} on {}",
@@ -652,6 +653,9 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
             .map(|(k, v)| format!("{k} = {v:.6}"))
             .collect();
         println!("    {}", hyper.join(", "));
+    }
+    for w in &seen.warnings {
+        eprintln!("warning: {w}");
     }
     println!("model written to {}", out.display());
     Ok(())

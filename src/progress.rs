@@ -79,4 +79,8 @@ impl Observer for ProgressLine {
             self.keep(text);
         }
     }
+
+    fn warning(&mut self, text: &str) {
+        self.keep(&format!("warning: {text}"));
+    }
 }

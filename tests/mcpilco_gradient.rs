@@ -68,3 +68,68 @@ fn particle_gradient_matches_finite_differences() {
         );
     }
 }
+
+/// The same check on the pendubot from its config: a GP on two integrated angles, the
+/// URDF chain's `TipCost` and the six-input RBF policy, over a long enough rollout
+/// for the links to fall from near upright.
+#[test]
+fn pendubot_particle_gradient_matches_finite_differences() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/pendubot/base.toml");
+    let cfg = ebpilco::experiment::ExperimentConfig::load(&path).unwrap();
+    let mut plant = cfg.plant;
+    let spec = plant.spec();
+    let data = ebpilco::synthetic::random_rollouts(plant.as_mut(), 2, 60, 0.01, 0.01, 5).unwrap();
+    let mut model = SpeedIntegrationGp::default();
+    model.fit(&spec, &data, &mut Silent).unwrap();
+    let mut policy = RbfPolicy {
+        basis: 10,
+        learned: None,
+    };
+    policy
+        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap();
+    let cost = cfg.report_cost;
+    // Near upright, where the tip cost is far from saturated; the GP has data only
+    // near rest, so the particles also cross from prior to posterior.
+    let x0 = vec![2.9, 0.0, 0.2, 0.0];
+    for steps in [8, 40] {
+        let particles = 5;
+        let mut rollout = ParticleRollout::new(&model, &policy, particles, steps).unwrap();
+        let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
+            let mut rng = ChaCha8Rng::seed_from_u64(17);
+            rollout
+                .forward(&model, policy, cost.as_ref(), &x0, 1e-4, 0.0, &mut rng)
+                .unwrap()
+                .0
+        };
+        let theta = policy.parameters();
+        let j0 = j(&policy, &mut rollout);
+        let mut grad = vec![0.0; theta.len()];
+        rollout
+            .backward(&model, &policy, cost.as_ref(), &mut grad)
+            .unwrap();
+        let mut probe = policy.clone();
+        let fd: Vec<f64> = (0..theta.len())
+            .map(|k| {
+                richardson(
+                    |dz| {
+                        let mut th = theta.clone();
+                        th[k] += dz;
+                        probe.set_parameters(&th).unwrap();
+                        vec![j(&probe, &mut rollout)]
+                    },
+                    theta[k],
+                )[0]
+            })
+            .collect();
+        let e = rel_error(&grad, &fd, 1e-8);
+        println!(
+            "{steps} steps: J = {j0:.4}, |dJ/dθ| = {:.4}, relative error {e:.2e}",
+            grad.iter().map(|g| g * g).sum::<f64>().sqrt()
+        );
+        assert!(
+            e < 1e-5,
+            "{steps} steps: relative error {e:.2e}\nexact {grad:?}\nfd    {fd:?}"
+        );
+    }
+}

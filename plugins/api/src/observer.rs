@@ -21,6 +21,10 @@ pub trait Observer {
     fn progress(&mut self, _progress: &Progress<'_>) {}
     /// Called with a free-form message (a phase starting, a fit summary).
     fn message(&mut self, _text: &str) {}
+    /// Called when a solver finished but its result is likely not what the user
+    /// wants (a GP that explains its data as noise, say). Terminal observers show
+    /// these always, not only when logging.
+    fn warning(&mut self, _text: &str) {}
 }
 
 /// An observer that ignores everything.
@@ -36,6 +40,8 @@ pub struct Recorder {
     pub progress: Vec<(String, String, usize, f64)>,
     /// Messages in order.
     pub messages: Vec<String>,
+    /// Warnings in order.
+    pub warnings: Vec<String>,
 }
 
 impl Observer for Recorder {
@@ -45,5 +51,8 @@ impl Observer for Recorder {
     }
     fn message(&mut self, text: &str) {
         self.messages.push(text.into());
+    }
+    fn warning(&mut self, text: &str) {
+        self.warnings.push(text.into());
     }
 }

@@ -626,3 +626,65 @@ fn polynomial_batches_of_full_blocks_equal_single_rows() {
         assert!(worst < 1e-9, "degree {degree}: deviation {worst:.3e}");
     }
 }
+
+/// Transitions whose velocity changes are on a scale of 10 (a light, fast link):
+/// `Δq̇ = 10 sin(q + q̇) cos 2p + 3u`, `Δṗ = u`, states drawn at random.
+fn large_scale_data() -> Transitions {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut t = Transitions::default();
+    for _ in 0..150 {
+        let x: Vec<f64> = vec![
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-5.0..5.0),
+        ];
+        let u = rng.random_range(-3.0..3.0);
+        let (dp, dq) = (u, 10.0 * (x[2] + x[3]).sin() * (2.0 * x[0]).cos() + 3.0 * u);
+        let next = vec![
+            x[0] + 0.05 * x[1] + 0.025 * dp,
+            x[1] + dp,
+            x[2] + 0.05 * x[3] + 0.025 * dq,
+            x[3] + dq,
+        ];
+        t.states.push(x);
+        t.inputs.push(vec![u]);
+        t.next_states.push(next);
+    }
+    t
+}
+
+#[test]
+fn a_fixed_signal_std_far_below_the_targets_scale_is_warned_about() {
+    let data = large_scale_data();
+    let mut fixed = SpeedIntegrationGp::default();
+    let mut seen = ebpilco_api::observer::Recorder::default();
+    let report = fixed.fit(&spec(), &data, &mut seen).unwrap();
+    assert_eq!(seen.warnings.len(), 1, "{:?}", seen.warnings);
+    let w = &seen.warnings[0];
+    assert!(
+        w.contains("delta q_dot") && w.contains("train_signal = true"),
+        "{w}"
+    );
+    let noise = |r: &ebpilco_api::model::FitReport| {
+        r.outputs[1]
+            .hyperparameters
+            .iter()
+            .find(|(k, _)| k == "noise_std")
+            .unwrap()
+            .1
+    };
+    // The fit explains the targets (std ≈ 8) mostly as noise.
+    assert!(noise(&report) > 1.0, "noise_std {}", noise(&report));
+
+    let mut trained = SpeedIntegrationGp::new(GpConfig {
+        train_signal: true,
+        ..GpConfig::default()
+    })
+    .unwrap();
+    let mut quiet = ebpilco_api::observer::Recorder::default();
+    let report = trained.fit(&spec(), &data, &mut quiet).unwrap();
+    assert!(quiet.warnings.is_empty(), "{:?}", quiet.warnings);
+    // Noise-free targets: with λ trained the noise falls to its floor's order.
+    assert!(noise(&report) < 0.1, "noise_std {}", noise(&report));
+}
