@@ -1,6 +1,7 @@
-//! MC-PILCO's divergence guard (`revert_ratio`): an optimisation that drives the
-//! particle cost up ends with the parameters of its best step when the guard is on,
-//! and with its last parameters (the reference) when it is off.
+//! MC-PILCO's divergence guards: an optimisation that drives the particle cost up
+//! ends with the parameters of its best step when `revert_ratio` is on, and with its
+//! last parameters (the reference) when it is off; with `backtrack_ratio` it goes
+//! back to its best parameters at the first step that exceeds the ratio.
 
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
@@ -82,8 +83,8 @@ fn settings(lr: f64, steps: usize, revert_ratio: f64) -> McPilco {
     }
 }
 
-#[test]
-fn the_divergence_guard_restores_the_best_step() {
+/// A fitted cart-pole GP, a 20-basis policy and the saturating swing-up cost.
+fn setup() -> (SpeedIntegrationGp, RbfPolicy, SystemSpec, Box<dyn Cost>) {
     let mut plant = CartPoleOde::default();
     let spec = Plant::spec(&plant);
     let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
@@ -96,9 +97,14 @@ fn the_divergence_guard_restores_the_best_step() {
     initial
         .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
         .unwrap();
-    let saturating = || -> Box<dyn Cost> {
-        serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap()
-    };
+    let saturating: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
+    (model, initial, spec, saturating)
+}
+
+#[test]
+fn the_divergence_guard_restores_the_best_step() {
+    let (model, initial, spec, saturating_cost) = setup();
+    let saturating = || saturating_cost.clone_cost();
     let uphill = UphillCost { inner: saturating() };
 
     let (last, off) = optimize(&settings(0.05, 150, 0.0), &initial, &model, &uphill, &spec);
@@ -136,4 +142,49 @@ fn the_divergence_guard_restores_the_best_step() {
         descent.costs
     );
     assert_eq!(descent.reverted_to_step, None);
+}
+
+#[test]
+fn the_cliff_guard_goes_back_to_the_best_step_and_leaves_a_descent_alone() {
+    let (model, initial, spec, saturating) = setup();
+    let uphill = UphillCost {
+        inner: saturating.clone_cost(),
+    };
+    let with = |lr: f64, steps: usize, backtrack: f64| McPilco {
+        lr_min: lr / 4.0,
+        backtrack_ratio: backtrack,
+        ..settings(lr, steps, 0.0)
+    };
+    let (_, off) = optimize(&with(0.05, 150, 0.0), &initial, &model, &uphill, &spec);
+    assert_eq!(off.backtracks, 0);
+    // The first step whose cost exceeds 1.1 × the best before it.
+    let j: Vec<f64> = off.costs.iter().map(|c| c.0).collect();
+    let k0 = (1..j.len())
+        .find(|&k| j[k] > 1.1 * j[..k].iter().copied().fold(f64::INFINITY, f64::min))
+        .expect("the climb must cross 1.1 × its best");
+    let best_k = (0..k0).min_by(|&a, &b| j[a].total_cmp(&j[b])).unwrap();
+
+    // Up to k0 the guarded run is the unguarded one; at k0 it returns to the
+    // parameters step best_k was evaluated at (those after best_k updates).
+    let (guarded, on) = optimize(&with(0.05, k0 + 1, 1.1), &initial, &model, &uphill, &spec);
+    assert_eq!(on.backtracks, 1);
+    assert_eq!(on.costs[..=k0], off.costs[..=k0]);
+    let (replayed, _) = optimize(&with(0.05, best_k, 0.0), &initial, &model, &uphill, &spec);
+    assert_eq!(guarded.parameters(), replayed.parameters());
+
+    // Over the whole budget it keeps going back (at a smaller rate) instead of climbing.
+    let (_, whole) = optimize(&with(0.05, 150, 1.1), &initial, &model, &uphill, &spec);
+    assert!(whole.backtracks >= 2, "{}", whole.backtracks);
+    let last = whole.costs.last().unwrap().0;
+    assert!(
+        last < *j.last().unwrap(),
+        "guarded {last} vs unguarded {}",
+        j.last().unwrap()
+    );
+
+    // A descent never exceeds its best by 10 %: same costs as without the guard.
+    let (_, plain) = optimize(&with(0.01, 60, 0.0), &initial, &model, saturating.as_ref(), &spec);
+    let (_, guarded) = optimize(&with(0.01, 60, 1.1), &initial, &model, saturating.as_ref(), &spec);
+    assert_eq!(guarded.backtracks, 0);
+    assert_eq!(guarded.costs, plain.costs);
 }

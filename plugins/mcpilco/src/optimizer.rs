@@ -60,6 +60,16 @@ pub struct McPilco {
     /// best, so a ratio such as 1.2 only acts on a divergence.
     #[serde(skip_serializing_if = "is_zero")]
     pub revert_ratio: f64,
+    /// Cliff guard, during the optimisation: when a step's particle cost exceeds
+    /// `backtrack_ratio` times the lowest one so far, go back to the parameters of
+    /// that lowest cost, halve the learning rate (not below `lr_min`) and restart
+    /// Adam's moments, instead of stepping on from the worse point. 0 (default, the
+    /// reference): off. A pretrained policy of a chaotic robot can sit in a narrow
+    /// basin whose edge is a cliff — one step makes the swing-up fail for many
+    /// particles at once and the cost jumps by a fifth — and Adam at a constant rate
+    /// does not find its way back.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub backtrack_ratio: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -83,6 +93,7 @@ impl Default for McPilco {
             blocks: 1,
             scaled_steps: false,
             revert_ratio: 0.0,
+            backtrack_ratio: 0.0,
         }
     }
 }
@@ -101,6 +112,10 @@ pub struct OptimizationReport {
     /// The step whose parameters the divergence guard ([`McPilco::revert_ratio`])
     /// restored, if it acted.
     pub reverted_to_step: Option<usize>,
+    /// Times the cliff guard ([`McPilco::backtrack_ratio`]) went back to the best
+    /// parameters.
+    #[serde(default)]
+    pub backtracks: usize,
 }
 
 /// Retries of a NaN cost with fresh noise before the policy is re-initialised.
@@ -120,13 +135,14 @@ impl McPilco {
             && self.threshold > 0.0
             && self.window > 0
             && self.blocks > 0
-            && (self.revert_ratio == 0.0 || self.revert_ratio >= 1.0);
+            && (self.revert_ratio == 0.0 || self.revert_ratio >= 1.0)
+            && (self.backtrack_ratio == 0.0 || self.backtrack_ratio > 1.0);
         if ok {
             Ok(())
         } else {
             Err(Error::invalid(
                 "McPilco",
-                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1, revert_ratio 0 or ≥ 1",
+                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1, revert_ratio 0 or ≥ 1, backtrack_ratio 0 or > 1",
             ))
         }
     }
@@ -278,6 +294,28 @@ impl McPilco {
                 best = (j, k);
                 best_theta.copy_from_slice(&theta);
             }
+            report.costs.push((j, spread));
+            observer.progress(&Progress {
+                solver: "mc-pilco",
+                task: "policy",
+                iteration: k,
+                value: j,
+            });
+            if self.backtrack_ratio > 0.0 && j > self.backtrack_ratio * best.0 {
+                // This step's gradient is of the worse point: drop it.
+                theta.copy_from_slice(&best_theta);
+                policy.set_parameters(&theta)?;
+                lr = (lr * 0.5).max(self.lr_min);
+                adam = Adam::new(n_theta, lr);
+                report.backtracks += 1;
+                observer.message(&format!(
+                    "mc-pilco step {k}: particle cost {j:.3} > {} × best {:.3} (step {}): back to step {}, lr {lr:.2e}",
+                    self.backtrack_ratio, best.0, best.1, best.1
+                ));
+                r_hist.push(r);
+                k += 1;
+                continue;
+            }
             if self.scaled_steps {
                 scales.fill(1.0);
                 policy.parameter_scales(&mut scales);
@@ -286,13 +324,6 @@ impl McPilco {
                 adam.step(&mut theta, &grad);
             }
             policy.set_parameters(&theta)?;
-            report.costs.push((j, spread));
-            observer.progress(&Progress {
-                solver: "mc-pilco",
-                task: "policy",
-                iteration: k,
-                value: j,
-            });
             // The reference's window ends one before the newest R.
             let stale = r_hist.len() >= self.window
                 && r_hist[r_hist.len() - self.window..]

@@ -115,6 +115,9 @@ impl Stage for McPilcoTrials {
             details.push(("reverted_to_step_cost".into(), report.costs[k].0));
             details.push(("reverted_to_step".into(), k as f64));
         }
+        if report.backtracks > 0 {
+            details.push(("backtracks".into(), report.backtracks as f64));
+        }
         Ok(TrialOutput {
             rollout,
             policy: Some(applied),
