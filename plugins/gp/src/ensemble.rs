@@ -160,10 +160,11 @@ impl Ensemble {
             if !lml.is_finite() {
                 lml = log_marginal_likelihood(&z, &target.values, &hyper);
             }
-            if config.train && !config.train_signal {
-                if let Some(w) = fixed_signal_warning(&task, &target.values, &hyper) {
-                    observer.warning(&w);
-                }
+            if config.train
+                && !config.train_signal
+                && let Some(w) = fixed_signal_warning(&task, &target.values, &hyper)
+            {
+                observer.warning(&w);
             }
             report.outputs.push(OutputFit {
                 name: target.name.clone(),
