@@ -626,15 +626,13 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
     let spec = plant.spec();
     let transitions = model_io::read_transitions(data, &spec)?;
     let mut seen = ebpilco::api::observer::Recorder::default();
-    let report = model
-        .fit(&spec, &transitions, &mut seen)
-        .with_context(|| {
-            format!(
-                "fitting the [model] of {} on {}",
-                config.display(),
-                data.display()
-            )
-        })?;
+    let report = model.fit(&spec, &transitions, &mut seen).with_context(|| {
+        format!(
+            "fitting the [model] of {} on {}",
+            config.display(),
+            data.display()
+        )
+    })?;
     let json = serde_json::to_string_pretty(&model)?;
     write_atomic(out, json.as_bytes())?;
     println!(
