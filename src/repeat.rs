@@ -70,11 +70,26 @@ enum Outcome {
 }
 
 /// How far the run in `dir` got: complete trials counted by their `state.json`
-/// (the runner writes it last), up to `total`.
+/// (the runner writes it last), up to `total`. A finished run whose folder was
+/// compacted (each trial's resume state deleted, its `summary.json` kept) counts as
+/// complete when its summary lists all `total` trials.
 fn complete_trials(dir: &Path, total: usize) -> usize {
-    (0..total)
+    let resumable = (0..total)
         .take_while(|t| dir.join(format!("trial_{t:03}/state.json")).is_file())
-        .count()
+        .count();
+    if resumable < total && summary_trials(dir) >= total {
+        return total;
+    }
+    resumable
+}
+
+/// The number of trials the run's `summary.json` lists (0 if it has none).
+fn summary_trials(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .and_then(|v| v["trials"].as_array().map(Vec::len))
+        .unwrap_or(0)
 }
 
 /// The resolved document of `config` under `overrides`, as TOML text.

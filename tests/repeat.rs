@@ -161,6 +161,24 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}");
         assert!(bytes.len() > 10_000, "{name}: {} bytes", bytes.len());
     }
+
+    // A finished seed compacted for committing (its trials' resume state deleted,
+    // summary kept) is still finished: not run again.
+    for t in 0..3 {
+        let trial = one.join(format!("short/seed2/trial_{t:03}"));
+        for f in ["state.json", "model.json", "rollout.json"] {
+            let _ = std::fs::remove_file(trial.join(f));
+        }
+    }
+    let compacted = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--out",
+        s(&one),
+    ]));
+    assert!(compacted.contains("0 to run, 3 already complete"), "{compacted}");
 }
 
 #[test]
