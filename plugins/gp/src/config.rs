@@ -23,7 +23,8 @@ pub struct GpConfig {
     /// reference.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lengthscales: Option<Vec<f64>>,
-    /// Initial (or fixed) signal std `λ`. Default: 1, as the reference.
+    /// Initial (or fixed) signal std `λ`. Default: 1, as the reference; with
+    /// `train_signal`, the std of the targets (where the fit of `λ` starts).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub signal_std: Option<f64>,
     /// Initial (or fixed) noise std `σ_n`. Default: a tenth of the std of the targets.
@@ -225,7 +226,13 @@ impl GpConfig {
         let scale = if std.is_finite() && std > 1e-8 { std } else { 1.0 };
         Ok(SeArd {
             lengthscales,
-            signal_std: self.signal_std.unwrap_or(1.0),
+            // A fitted λ starts at the targets' scale: from λ = 1 on targets with a std
+            // of 10 or more, L-BFGS can settle in the optimum that calls all of it noise.
+            signal_std: self.signal_std.unwrap_or(if self.train && self.train_signal {
+                scale
+            } else {
+                1.0
+            }),
             noise_std: self
                 .noise_std
                 .unwrap_or((0.1 * scale).max(self.min_noise_std * 1.01)),

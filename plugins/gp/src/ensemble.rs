@@ -15,25 +15,38 @@ use crate::kernel::SeArd;
 use crate::posterior::{Posterior, Scratch};
 use crate::sod;
 
-/// A warning when a fit with a fixed `signal_std` left most of the targets'
-/// variance to the noise because the targets are on a larger scale than the prior
-/// (a pendubot's velocity changes per step have a std near 10 rad/s; with `λ = 1`
-/// the fit explains them as noise and the model predicts almost nothing).
-fn fixed_signal_warning(task: &str, y: &[f64], hyper: &SeArd) -> Option<String> {
+/// A warning when a fit left most of the targets' variance to noise: with a fixed
+/// `signal_std` because the targets are on a larger scale than the prior (a
+/// pendubot's velocity changes per step have a std near 10 rad/s; with `λ = 1` the
+/// fit explains them as noise and the model predicts almost nothing), with a fitted
+/// one because the optimiser stopped in that same poor optimum.
+fn noise_fit_warning(task: &str, y: &[f64], hyper: &SeArd, train_signal: bool) -> Option<String> {
     let n = y.len() as f64;
     let mean = y.iter().sum::<f64>() / n;
     let var = y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
     let rms = (y.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
     let explained = 1.0 - hyper.noise_std * hyper.noise_std / var;
+    let to_noise = 100.0 * (1.0 - explained.max(0.0));
+    if train_signal {
+        return (explained < 0.5).then(|| {
+            format!(
+                "{task}: the fit leaves {to_noise:.0} % of the targets' variance to noise \
+                 (noise_std {:.3}, targets' std {:.3}, signal_std {:.3}): a poor optimum of \
+                 the marginal likelihood, or targets the features cannot explain",
+                hyper.noise_std,
+                var.sqrt(),
+                hyper.signal_std
+            )
+        });
+    }
     (rms > 3.0 * hyper.signal_std && explained < 0.9).then(|| {
         format!(
             "{task}: the targets' std is {:.3}, {:.1}× the fixed signal_std {:.3}, and the fit \
-             leaves {:.0} % of their variance to noise (noise_std {:.3}); set [model] \
+             leaves {to_noise:.0} % of their variance to noise (noise_std {:.3}); set [model] \
              train_signal = true, or signal_std near the targets' std",
             var.sqrt(),
             rms / hyper.signal_std,
             hyper.signal_std,
-            100.0 * (1.0 - explained.max(0.0)),
             hyper.noise_std
         )
     })
@@ -161,8 +174,7 @@ impl Ensemble {
                 lml = log_marginal_likelihood(&z, &target.values, &hyper);
             }
             if config.train
-                && !config.train_signal
-                && let Some(w) = fixed_signal_warning(&task, &target.values, &hyper)
+                && let Some(w) = noise_fit_warning(&task, &target.values, &hyper, config.train_signal)
             {
                 observer.warning(&w);
             }

@@ -688,3 +688,20 @@ fn a_fixed_signal_std_far_below_the_targets_scale_is_warned_about() {
     // Noise-free targets: with λ trained the noise falls to its floor's order.
     assert!(noise(&report) < 0.1, "noise_std {}", noise(&report));
 }
+
+#[test]
+fn a_fitted_signal_std_starts_at_the_targets_scale_and_a_fixed_one_at_the_reference_value() {
+    let y = [10.0, -10.0, 30.0, -30.0];
+    let std = (500.0f64).sqrt();
+    let fitted = GpConfig {
+        train_signal: true,
+        ..GpConfig::default()
+    };
+    assert!((fitted.initial(2, &y).unwrap().signal_std - std).abs() < 1e-12);
+    assert_eq!(GpConfig::default().initial(2, &y).unwrap().signal_std, 1.0);
+    let given = GpConfig {
+        signal_std: Some(3.0),
+        ..fitted
+    };
+    assert_eq!(given.initial(2, &y).unwrap().signal_std, 3.0);
+}
