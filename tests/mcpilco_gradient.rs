@@ -12,6 +12,66 @@ use ebpilco::policies::RbfPolicy;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// A 10-basis RBF policy initialised from seed 3.
+fn policy(spec: &ebpilco::api::SystemSpec) -> RbfPolicy {
+    let mut policy = RbfPolicy {
+        basis: 10,
+        learned: None,
+    };
+    policy
+        .initialize(spec, &mut ChaCha8Rng::seed_from_u64(3))
+        .unwrap();
+    policy
+}
+
+/// The relative error of the reverse-pass dJ/dθ against finite differences, for 5
+/// particles over `steps` steps from `x0` (noise seed 17); prints `label`.
+fn gradient_error(
+    model: &SpeedIntegrationGp,
+    policy: &RbfPolicy,
+    cost: &dyn Cost,
+    x0: &[f64],
+    steps: usize,
+    dropout: f64,
+    label: &str,
+) -> f64 {
+    let mut rollout = ParticleRollout::new(model, policy, 5, steps).unwrap();
+    let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        rollout
+            .forward(model, policy, cost, x0, 1e-4, dropout, &mut rng)
+            .unwrap()
+            .0
+    };
+    let theta = policy.parameters();
+    let j0 = j(policy, &mut rollout);
+    let mut grad = vec![0.0; theta.len()];
+    rollout.backward(model, policy, cost, &mut grad).unwrap();
+    let mut probe = policy.clone();
+    let fd: Vec<f64> = (0..theta.len())
+        .map(|k| {
+            richardson(
+                |dz| {
+                    let mut th = theta.clone();
+                    th[k] += dz;
+                    probe.set_parameters(&th).unwrap();
+                    vec![j(&probe, &mut rollout)]
+                },
+                theta[k],
+            )[0]
+        })
+        .collect();
+    let e = rel_error(&grad, &fd, 1e-8);
+    println!(
+        "{label}: J = {j0:.4}, |dJ/dθ| = {:.4}, relative error {e:.2e}",
+        grad.iter().map(|g| g * g).sum::<f64>().sqrt()
+    );
+    if e >= 1e-5 {
+        println!("exact {grad:?}\nfd    {fd:?}");
+    }
+    e
+}
+
 #[test]
 fn particle_gradient_matches_finite_differences() {
     let mut plant = CartPoleOde::default();
@@ -19,53 +79,12 @@ fn particle_gradient_matches_finite_differences() {
     let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
     let mut model = SpeedIntegrationGp::default();
     model.fit(&spec, &data, &mut Silent).unwrap();
-    let mut policy = RbfPolicy {
-        basis: 10,
-        learned: None,
-    };
-    policy
-        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
-        .unwrap();
+    let policy = policy(&spec);
     let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
-    let (particles, steps, x0) = (5, 8, vec![0.0; 4]);
-    let mut rollout = ParticleRollout::new(&model, &policy, particles, steps).unwrap();
     for dropout in [0.0, 0.25] {
-        let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
-            let mut rng = ChaCha8Rng::seed_from_u64(17);
-            rollout
-                .forward(&model, policy, cost.as_ref(), &x0, 1e-4, dropout, &mut rng)
-                .unwrap()
-                .0
-        };
-        let theta = policy.parameters();
-        j(&policy, &mut rollout);
-        let mut grad = vec![0.0; theta.len()];
-        rollout
-            .backward(&model, &policy, cost.as_ref(), &mut grad)
-            .unwrap();
-        let mut probe = policy.clone();
-        let fd: Vec<f64> = (0..theta.len())
-            .map(|k| {
-                richardson(
-                    |dz| {
-                        let mut th = theta.clone();
-                        th[k] += dz;
-                        probe.set_parameters(&th).unwrap();
-                        vec![j(&probe, &mut rollout)]
-                    },
-                    theta[k],
-                )[0]
-            })
-            .collect();
-        let e = rel_error(&grad, &fd, 1e-8);
-        println!(
-            "dropout {dropout}: |dJ/dθ| = {:.4}, relative error {e:.2e}",
-            grad.iter().map(|g| g * g).sum::<f64>().sqrt()
-        );
-        assert!(
-            e < 1e-5,
-            "dropout {dropout}: relative error {e:.2e}\nexact {grad:?}\nfd    {fd:?}"
-        );
+        let label = format!("dropout {dropout}");
+        let e = gradient_error(&model, &policy, cost.as_ref(), &[0.0; 4], 8, dropout, &label);
+        assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
 }
 
@@ -81,55 +100,13 @@ fn pendubot_particle_gradient_matches_finite_differences() {
     let data = ebpilco::synthetic::random_rollouts(plant.as_mut(), 2, 60, 0.01, 0.01, 5).unwrap();
     let mut model = SpeedIntegrationGp::default();
     model.fit(&spec, &data, &mut Silent).unwrap();
-    let mut policy = RbfPolicy {
-        basis: 10,
-        learned: None,
-    };
-    policy
-        .initialize(&spec, &mut ChaCha8Rng::seed_from_u64(3))
-        .unwrap();
-    let cost = cfg.report_cost;
+    let policy = policy(&spec);
     // Near upright, where the tip cost is far from saturated; the GP has data only
     // near rest, so the particles also cross from prior to posterior.
-    let x0 = vec![2.9, 0.0, 0.2, 0.0];
+    let x0 = [2.9, 0.0, 0.2, 0.0];
     for steps in [8, 40] {
-        let particles = 5;
-        let mut rollout = ParticleRollout::new(&model, &policy, particles, steps).unwrap();
-        let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
-            let mut rng = ChaCha8Rng::seed_from_u64(17);
-            rollout
-                .forward(&model, policy, cost.as_ref(), &x0, 1e-4, 0.0, &mut rng)
-                .unwrap()
-                .0
-        };
-        let theta = policy.parameters();
-        let j0 = j(&policy, &mut rollout);
-        let mut grad = vec![0.0; theta.len()];
-        rollout
-            .backward(&model, &policy, cost.as_ref(), &mut grad)
-            .unwrap();
-        let mut probe = policy.clone();
-        let fd: Vec<f64> = (0..theta.len())
-            .map(|k| {
-                richardson(
-                    |dz| {
-                        let mut th = theta.clone();
-                        th[k] += dz;
-                        probe.set_parameters(&th).unwrap();
-                        vec![j(&probe, &mut rollout)]
-                    },
-                    theta[k],
-                )[0]
-            })
-            .collect();
-        let e = rel_error(&grad, &fd, 1e-8);
-        println!(
-            "{steps} steps: J = {j0:.4}, |dJ/dθ| = {:.4}, relative error {e:.2e}",
-            grad.iter().map(|g| g * g).sum::<f64>().sqrt()
-        );
-        assert!(
-            e < 1e-5,
-            "{steps} steps: relative error {e:.2e}\nexact {grad:?}\nfd    {fd:?}"
-        );
+        let label = format!("{steps} steps");
+        let e = gradient_error(&model, &policy, cfg.report_cost.as_ref(), &x0, steps, 0.0, &label);
+        assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
 }

@@ -132,14 +132,17 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
             .contains("| trial | stage |")
     );
 
-    let again = ok(&ebpilco(&[
-        "repeat",
-        s(&cfg),
-        "--seeds",
-        "1..=3",
-        "--out",
-        s(&one),
-    ]));
+    let repeat_again = || {
+        ok(&ebpilco(&[
+            "repeat",
+            s(&cfg),
+            "--seeds",
+            "1..=3",
+            "--out",
+            s(&one),
+        ]))
+    };
+    let again = repeat_again();
     assert!(again.contains("0 to run, 3 already complete"), "{again}");
 
     let plots = tmp.path().join("plots");
@@ -170,14 +173,7 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
             let _ = std::fs::remove_file(trial.join(f));
         }
     }
-    let compacted = ok(&ebpilco(&[
-        "repeat",
-        s(&cfg),
-        "--seeds",
-        "1..=3",
-        "--out",
-        s(&one),
-    ]));
+    let compacted = repeat_again();
     assert!(compacted.contains("0 to run, 3 already complete"), "{compacted}");
 }
 

@@ -220,9 +220,7 @@ impl GpConfig {
                 },
             }),
         };
-        let n = y.len().max(1) as f64;
-        let mean = y.iter().sum::<f64>() / n;
-        let std = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let std = mean_and_variance(y).1.sqrt();
         let scale = if std.is_finite() && std > 1e-8 { std } else { 1.0 };
         Ok(SeArd {
             lengthscales,
@@ -268,4 +266,11 @@ fn per_feature(key: &str, given: &Option<Vec<f64>>, dim: usize, default: f64) ->
         Some(v) => Ok(v.clone()),
         None => Ok(vec![default; dim]),
     }
+}
+
+/// The mean and (population) variance of `y`; `(NaN, NaN)` when empty.
+pub(crate) fn mean_and_variance(y: &[f64]) -> (f64, f64) {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    (mean, y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n)
 }

@@ -21,10 +21,8 @@ use crate::sod;
 /// fit explains them as noise and the model predicts almost nothing), with a fitted
 /// one because the optimiser stopped in that same poor optimum.
 fn noise_fit_warning(task: &str, y: &[f64], hyper: &SeArd, train_signal: bool) -> Option<String> {
-    let n = y.len() as f64;
-    let mean = y.iter().sum::<f64>() / n;
-    let var = y.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
-    let rms = (y.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+    let (mean, var) = crate::config::mean_and_variance(y);
+    let rms = (var + mean * mean).sqrt();
     let explained = 1.0 - hyper.noise_std * hyper.noise_std / var;
     let to_noise = 100.0 * (1.0 - explained.max(0.0));
     if train_signal {
