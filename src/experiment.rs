@@ -104,6 +104,18 @@ impl ExperimentConfig {
                 ),
             ));
         }
+        let with_trials: Vec<usize> = (0..self.stages.len())
+            .filter(|&i| self.stages[i].trials() > 0)
+            .collect();
+        if let Some(&last) = with_trials.last().filter(|&&i| self.stages[i].ends_on_success()) {
+            return Err(ebpilco_api::Error::invalid(
+                format!("[[stages]] #{}", last + 1),
+                format!(
+                    "{} ends at its first successful trial and hands its unused trials to the next stage, but no stage with trials follows",
+                    ebpilco_api::registry::type_name_of(self.stages[last].as_ref())
+                ),
+            ));
+        }
         let tables = ebpilco_api::Tables {
             model: self.model.is_some(),
             optimizer: self.optimizer.is_some(),

@@ -192,13 +192,23 @@ impl Runner {
         let mut trial = 0;
         // Stages without trials waiting for the next trial (see `Stage::prepare`).
         let mut pending: Vec<usize> = Vec::new();
+        // Trials a stage that ended early left to the next one (`Stage::ends_on_success`).
+        let mut handed_over = 0;
         for s in 0..stages.len() {
             if stages[s].trials() == 0 {
                 pending.push(s);
                 continue;
             }
-            for local in 0..stages[s].trials() {
-                if trial >= next && trial < limit {
+            let budget = stages[s].trials() + handed_over;
+            handed_over = 0;
+            for local in 0..budget {
+                if trial >= limit {
+                    return Ok(summary);
+                }
+                let succeeded = if trial < next {
+                    // Done before a resume: its recorded outcome replays the schedule.
+                    summary.trials[trial].success
+                } else {
                     let name = ebpilco_api::registry::type_name_of(stages[s].as_ref());
                     let mut prepared = Preparation::default();
                     if local == 0 {
@@ -235,11 +245,23 @@ impl Runner {
                         &self.trial_dir(trial).join("state.json"),
                         json(&state)?.as_bytes(),
                     )?;
+                    let succeeded = entry.success;
                     summary.seconds += entry.seconds;
                     summary.trials.push(entry);
                     write_atomic(&self.out.join("summary.json"), json(&summary)?.as_bytes())?;
-                }
+                    succeeded
+                };
                 trial += 1;
+                if succeeded && stages[s].ends_on_success() && local + 1 < budget {
+                    handed_over = budget - (local + 1);
+                    if trial > next {
+                        observer.message(&format!(
+                        "trial {trial} met [success]: {} hands its {handed_over} unused trial(s) to the next stage",
+                            ebpilco_api::registry::type_name_of(stages[s].as_ref())
+                        ));
+                    }
+                    break;
+                }
             }
             pending.clear();
         }

@@ -315,3 +315,93 @@ fn resume_without_a_complete_trial_starts_fresh() {
         );
     }
 }
+
+/// `until_success` ends GP-iLQR exploration at its first trial that meets `[success]`
+/// and hands its unused trials to MC-PILCO (the run keeps its total); a run stopped
+/// right after the handover resumes to the same schedule and results; and the key
+/// on the last stage with trials is refused, since no stage could take the trials.
+#[test]
+fn an_exploration_stage_ending_on_success_hands_its_trials_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let short = [
+        "stages.2.trials=5",
+        "stages.2.until_success=true",
+        "stages.4.trials=1",
+        "policy.basis=30",
+        "stages.3.trajectories=4",
+        "stages.4.optimizer.particles=40",
+        "stages.4.optimizer.first_steps=30",
+        "stages.4.optimizer.steps=30",
+    ];
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            "models/cartpole/eb-mc-pilco.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        for s in short {
+            args.extend(["--set", s]);
+        }
+        args.extend_from_slice(extra);
+        let out = ebpilco(&args);
+        let log = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success(), "{log}");
+        log
+    };
+    let (full, stopped) = (dir.path().join("full"), dir.path().join("stopped"));
+    let text = run(&full, &["--log-every", "1000"]);
+    let a = summary(&full);
+    let trials = a["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 1 + 5 + 1, "the total is the stages' trials");
+    let first = trials
+        .iter()
+        .position(|t| t["success"] == true)
+        .expect("an iLQR trial of seed 1 succeeds");
+    assert!((1..5).contains(&first), "first success at trial {first}");
+    for (t, trial) in trials.iter().enumerate() {
+        let stage = match t {
+            0 => "RandomExploration",
+            t if t <= first => "IlqrExploration",
+            _ => "McPilcoTrials",
+        };
+        assert_eq!(trial["stage"], stage, "trial {t}");
+    }
+    let handed = 5 - first;
+    assert!(
+        text.contains(&format!(
+            "trial {} met [success]: IlqrExploration hands its {handed} unused trial(s)",
+            first + 1
+        )),
+        "{text}"
+    );
+
+    let stop_at = (first + 1).to_string();
+    run(&stopped, &["--max-trials", &stop_at]);
+    assert!(!stopped.join(format!("trial_{:03}", first + 1)).exists());
+    let text = run(&stopped, &["--resume", "--log-every", "1000"]);
+    assert!(
+        !text.contains("hands its"),
+        "a resume does not announce the handover again: {text}"
+    );
+    let b = summary(&stopped);
+    for t in 0..trials.len() {
+        for key in ["stage", "cost", "success"] {
+            assert_eq!(a["trials"][t][key], b["trials"][t][key], "trial {t} {key}");
+        }
+    }
+
+    let out = ebpilco(&[
+        "check",
+        "models/cartpole/gp-ilqr.toml",
+        "--set",
+        "stages.2.until_success=true",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("[[stages]] #2: IlqrExploration ends at its first successful trial")
+            && err.contains("no stage with trials follows"),
+        "{err}"
+    );
+}

@@ -51,6 +51,10 @@ pub struct IlqrExploration {
     /// cost); planning past the trial's end keeps a stabilising feedback law for the
     /// whole trial. The paper does not say how it handles the horizon end.
     pub plan_margin: f64,
+    /// End the stage at its first trial that meets `[success]`, handing its unused
+    /// trials to the next stage: explore until the planner's controller works on the
+    /// plant, then pretrain on it (`trials` is then the most the stage runs).
+    pub until_success: bool,
     /// Plans made so far (state).
     pub plans_made: usize,
     /// Mean total model variance of the previous trial (state).
@@ -69,6 +73,7 @@ impl Default for IlqrExploration {
             clip_margin: 1e-3,
             random_first: true,
             plan_margin: 0.5,
+            until_success: false,
             plans_made: 0,
             last_mean_variance: None,
         }
@@ -79,6 +84,10 @@ impl Default for IlqrExploration {
 impl Stage for IlqrExploration {
     fn trials(&self) -> usize {
         self.trials
+    }
+
+    fn ends_on_success(&self) -> bool {
+        self.until_success
     }
 
     fn check(&self, tables: Tables) -> Result<()> {

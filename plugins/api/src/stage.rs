@@ -155,6 +155,15 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
     /// How many trials the stage runs (0: it only prepares, see [`Stage::prepare`]).
     fn trials(&self) -> usize;
 
+    /// Whether the stage ends after its first trial that meets the experiment's
+    /// `[success]` (false by default). Its unused trials then go to the next stage
+    /// with trials, so the run's total stays the sum of the stages' `trials`; the
+    /// config is refused when no such stage follows. A pure function of the
+    /// settings: a resumed run replays it from the recorded successes.
+    fn ends_on_success(&self) -> bool {
+        false
+    }
+
     /// The work of a stage without trials, with the context of the trial that follows
     /// it (whose `rollout`, `steps` and `plant` describe the task; the stage must not
     /// interact with the plant). A no-op by default.
