@@ -11,6 +11,7 @@ use std::path::PathBuf;
 
 use ebpilco::ExperimentConfig;
 use ebpilco::api::observer::Silent;
+use ebpilco::run_folder::Start;
 use ebpilco::runner::Runner;
 
 fn main() -> anyhow::Result<()> {
@@ -32,7 +33,7 @@ fn main() -> anyhow::Result<()> {
         let out = PathBuf::from("runs")
             .join(format!("{stem}-seeds"))
             .join(format!("seed{seed}"));
-        let summary = Runner::new(cfg, &out)?.run(false, None, &mut Silent)?;
+        let summary = Runner::new(cfg, &out)?.run(Start::Overwrite, None, &mut Silent)?;
         let last_trial = summary.trials.last().expect("at least one trial");
         let first_success = summary
             .trials

@@ -24,6 +24,7 @@ pub mod prediction;
 pub mod progress;
 pub mod repeat;
 pub mod run_assets;
+pub mod run_folder;
 pub mod runner;
 pub mod seeds;
 pub mod simulation;

@@ -8,10 +8,11 @@ use clap::{Parser, Subcommand};
 use ebpilco::api::config::Overrides;
 use ebpilco::apply::ApplyOptions;
 use ebpilco::compare::{CompareOptions, compare};
-use ebpilco::fsutil::write_atomic;
+use ebpilco::fsutil::{refuse_input, write_atomic};
 use ebpilco::plan::{PlanOptions, PlanTables, plan};
 use ebpilco::progress::ProgressLine;
 use ebpilco::repeat::{RepeatOptions, repeat};
+use ebpilco::run_folder::Start;
 use ebpilco::runner::Runner;
 use ebpilco::seeds::{Shard, parse_seed_list, parse_seeds};
 use ebpilco::stats::{aggregate, discover};
@@ -92,8 +93,11 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue an interrupted run in the output folder after its last complete trial.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "overwrite")]
         resume: bool,
+        /// Replace the run in the output folder (a fresh run needs an empty folder).
+        #[arg(long)]
+        overwrite: bool,
         /// Stop after this many trials in all (as if interrupted there).
         #[arg(long)]
         max_trials: Option<usize>,
@@ -385,6 +389,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             out,
             resume,
+            overwrite,
             max_trials,
             log_every,
             compose,
@@ -393,7 +398,11 @@ fn run(cli: Cli) -> Result<()> {
             &compose.overrides(),
             seed,
             out,
-            resume,
+            match (resume, overwrite) {
+                (true, _) => Start::Resume,
+                (false, true) => Start::Overwrite,
+                (false, false) => Start::Fresh,
+            },
             max_trials,
             log_every,
         ),
@@ -407,6 +416,11 @@ fn run(cli: Cli) -> Result<()> {
             compose,
         } => {
             let tables = PlanTables::load_with(&config, &compose.overrides())?;
+            let assets = tables.plant.asset_files();
+            let mut inputs = vec![("CONFIG", config.as_path())];
+            inputs.extend(assets.iter().map(|a| ("the plant's file", a.as_path())));
+            refuse_input(&out, &inputs)?;
+            refuse_input(&ebpilco::plan::gains_path(&out), &inputs)?;
             let opts = PlanOptions {
                 out,
                 true_model,
@@ -546,6 +560,12 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
 
 fn simulate(config: &Path, inputs: &Path, x0: Option<&str>, out: Option<&Path>) -> Result<()> {
     let mut plant = PlantTable::load(config)?;
+    if let Some(out) = out {
+        let assets = plant.asset_files();
+        let mut sources = vec![("CONFIG", config), ("--inputs", inputs)];
+        sources.extend(assets.iter().map(|a| ("the plant's file", a.as_path())));
+        refuse_input(out, &sources)?;
+    }
     let spec = plant.spec();
     let x0 = match x0 {
         Some(text) => parse_vector("--x0", text, spec.state_dim())
@@ -568,7 +588,7 @@ fn run_experiment(
     overrides: &Overrides,
     seed: Option<u64>,
     out: Option<PathBuf>,
-    resume: bool,
+    start: Start,
     max_trials: Option<usize>,
     log_every: Option<usize>,
 ) -> Result<()> {
@@ -581,6 +601,23 @@ fn run_experiment(
         .map(|s| s.to_string_lossy().to_string())
         .unwrap_or_else(|| "run".into());
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{stem}-seed{}", cfg.seed)));
+    if start == Start::Overwrite
+        && let Ok(dir) = std::fs::canonicalize(&out)
+    {
+        // --overwrite empties the folder: it must not hold what this run reads.
+        let mut inputs = vec![config.to_path_buf()];
+        inputs.extend(cfg.plant.asset_files());
+        if let Some(inside) = inputs
+            .iter()
+            .find(|p| std::fs::canonicalize(p).is_ok_and(|p| p.starts_with(&dir)))
+        {
+            bail!(
+                "--overwrite {}: the folder holds {}, which this run reads; copy it elsewhere first, or use --resume",
+                out.display(),
+                inside.display()
+            );
+        }
+    }
     let seed = cfg.seed;
     let cost_name = ebpilco::api::registry::type_name_of(cfg.report_cost.as_ref()).to_string();
     let mut runner = Runner::new(cfg, &out).with_context(|| format!("checking {}", config.display()))?;
@@ -588,7 +625,7 @@ fn run_experiment(
     if let Some(n) = log_every {
         progress = progress.log_every(n);
     }
-    let result = runner.run(resume, max_trials, &mut progress);
+    let result = runner.run(start, max_trials, &mut progress);
     progress.finish();
     let summary = result.with_context(|| {
         format!(
@@ -622,6 +659,7 @@ fn run_experiment(
 }
 
 fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
+    refuse_input(out, &[("CONFIG", config), ("--data", data)])?;
     let ModelTable { plant, mut model } = ModelTable::load(config)?;
     let spec = plant.spec();
     let transitions = model_io::read_transitions(data, &spec)?;
@@ -660,6 +698,9 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
 }
 
 fn model_predict(model_path: &Path, inputs: &Path, out: Option<&Path>) -> Result<()> {
+    if let Some(out) = out {
+        refuse_input(out, &[("MODEL", model_path), ("--inputs", inputs)])?;
+    }
     let text =
         std::fs::read_to_string(model_path).with_context(|| format!("reading {}", model_path.display()))?;
     let model: Box<dyn ebpilco::api::DynamicsModel> = serde_json::from_str(&text).map_err(|e| {

@@ -60,7 +60,6 @@ struct Job {
     stem: String,
     seed: u64,
     dir: PathBuf,
-    resume: bool,
 }
 
 /// How a job ended.
@@ -169,7 +168,6 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
                 stem: stem.clone(),
                 seed,
                 dir,
-                resume: done > 0,
             };
             if total > 0 && done == total {
                 skipped.push(job);
@@ -297,9 +295,9 @@ fn run_child(exe: &Path, job: &Job, opts: &RepeatOptions) -> Outcome {
             .arg(job.seed.to_string())
             .arg("--out")
             .arg(&job.dir);
-        if job.resume {
-            cmd.arg("--resume");
-        }
+        // Always --resume: the folder holds this seed's log.txt already, and a folder
+        // without a complete trial (a seed killed in its first) starts fresh.
+        cmd.arg("--resume");
         if let Some(plant) = &opts.overrides.plant {
             cmd.arg("--plant").arg(plant);
         }

@@ -21,7 +21,10 @@ pub struct Asset {
 
 /// Files of the run folder an asset must not replace.
 fn reserved(name: &str) -> bool {
-    matches!(name, "config.toml" | "summary.json" | "summary.md" | "log.txt") || name.starts_with("trial_")
+    matches!(
+        name,
+        "config.toml" | "summary.json" | "summary.md" | "log.txt" | crate::run_folder::LOCK_FILE
+    ) || name.starts_with("trial_")
 }
 
 /// Names the plant's asset files for a run folder (their own file names, made

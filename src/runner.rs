@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::experiment::ExperimentConfig;
 use crate::fsutil::write_atomic;
 use crate::run_assets;
+use crate::run_folder::{self, RunLock, Start};
 use crate::table::Table;
 
 /// One trial's entry in `summary.json`.
@@ -140,16 +141,20 @@ impl Runner {
         self.out.join(format!("trial_{trial:03}"))
     }
 
-    /// Runs the experiment. With `resume`, continues after the last complete trial in
-    /// the folder (which must hold a run of the same config and seed). Stops after
-    /// `max_trials` trials in all when given (as if interrupted there).
+    /// Runs the experiment, holding the folder's lock throughout (see
+    /// [`run_folder`]). [`Start::Fresh`] needs an empty folder; [`Start::Resume`]
+    /// continues after the last complete trial in the folder (which must hold a run of
+    /// the same config and seed); [`Start::Overwrite`] replaces the run there. Stops
+    /// after `max_trials` trials in all when given (as if interrupted there).
     pub fn run(
         &mut self,
-        resume: bool,
+        start: Start,
         max_trials: Option<usize>,
         observer: &mut dyn Observer,
     ) -> Result<Summary> {
-        std::fs::create_dir_all(&self.out).map_err(io(&self.out))?;
+        let lock = RunLock::acquire(&self.out)?;
+        run_folder::prepare(&self.out, start, &lock)?;
+        let resume = start == Start::Resume;
         // The folder keeps copies of the plant's files and its config names them
         // relatively: no path of this machine ends up in config.toml or summary.json.
         let assets = run_assets::relocate(self.config.plant.as_mut())?;
@@ -350,16 +355,21 @@ impl Runner {
         while self.trial_dir(done).join("state.json").exists() {
             done += 1;
         }
-        if done == 0 {
-            return Ok(0);
-        }
         let config_toml =
             toml::to_string(&self.config).map_err(|e| Error::invalid("config", e.to_string()))?;
-        if read(self.out.join("config.toml"))? != config_toml {
+        let recorded = self.out.join("config.toml");
+        if done == 0 && !recorded.exists() {
+            return Ok(0);
+        }
+        // Also without a complete trial: the folder's partial trial is another run's.
+        if read(recorded)? != config_toml {
             return Err(Error::invalid(
                 self.out.display().to_string(),
                 "holds a run of another config or seed; resume needs the same ones",
             ));
+        }
+        if done == 0 {
+            return Ok(0);
         }
         for t in 0..done {
             let r: Rollout = serde_json::from_str(&read(self.trial_dir(t).join("rollout.json"))?)

@@ -48,18 +48,10 @@ pub fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
 /// Draws into a temporary PNG beside `path` with `draw`, then renames it over
 /// `path`, so a reader never sees a half-written image.
 pub fn write_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
-    // The backend picks the format from the extension: keep `.png` last.
-    let tmp = dir.join(format!(".{stem}.tmp{}.png", std::process::id()));
-    draw(&tmp).with_context(|| format!("plotting {}", path.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    // The backend picks the format from the extension: the temporary file ends in `.png`.
+    crate::fsutil::write_with(path, ".png", |tmp| {
+        draw(tmp).with_context(|| format!("plotting {}", path.display()))
+    })
 }
 
 /// `[lo, hi]` widened by 5 % on each side (and made non-empty).
