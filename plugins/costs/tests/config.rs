@@ -20,10 +20,10 @@ fn build(body: &str) -> Result<Box<dyn Cost>, toml::de::Error> {
     toml::from_str::<Table>(&format!("[cost]\n{body}")).map(|t| t.cost)
 }
 
-const NAMES: [&str; 3] = ["SaturatingCost", "IlqrCost", "TipCost"];
+const NAMES: [&str; 4] = ["SaturatingCost", "IlqrCost", "TipCost", "SumCost"];
 
 #[test]
-fn the_three_costs_are_registered_and_their_examples_build_and_round_trip() {
+fn the_costs_are_registered_and_their_examples_build_and_round_trip() {
     for name in NAMES {
         let info = registered()
             .into_iter()
@@ -43,6 +43,7 @@ fn a_bare_type_line_is_refused_naming_a_missing_key() {
         ("SaturatingCost", "entries"),
         ("IlqrCost", "target"),
         ("TipCost", "point"),
+        ("SumCost", "terms"),
     ] {
         let err = build(&format!("type = \"{name}\"\n"))
             .err()
