@@ -150,5 +150,5 @@ register_plugin!(PluginInfo {
     kind: "cost",
     name: "SumCost",
     summary: "a weighted sum Σ w_k c_k of costs (e.g. a tip cost plus an elbow cost)",
-    example: "type = \"SumCost\"\n[[terms]]\nweight = 1.0\ncost = { type = \"TipCost\", point = \"tip\", target = [0.0, 0.0, 3.141592653589793, 0.0], width = 0.25 }\n",
+    example: "type = \"SumCost\"\nterms = [{ weight = 1.0, cost = { type = \"TipCost\", point = \"tip\", target = [0.0, 0.0, 3.141592653589793, 0.0], width = 0.25 } }]\n",
 });
