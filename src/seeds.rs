@@ -3,6 +3,9 @@
 
 use anyhow::{Result, bail};
 
+/// The most seeds one list may hold (a list is materialised before any run starts).
+pub const MAX_SEEDS: usize = 1_000_000;
+
 /// Parses the `--seeds` list: comma-separated items, each `a..=b` (inclusive),
 /// `a..b` (exclusive) or a single seed. Seeds keep their written order; duplicates
 /// and empty ranges are errors, since each seed is one run folder.
@@ -19,6 +22,7 @@ pub fn parse_seed_list(arg: &str, text: &str) -> Result<Vec<u64>> {
             .map_err(|_| anyhow::anyhow!("{arg}: {:?} is not a seed; {expected}", s.trim()))
     };
     let mut seeds = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     for item in text.split(',') {
         let item = item.trim();
         if item.is_empty() {
@@ -39,8 +43,12 @@ pub fn parse_seed_list(arg: &str, text: &str) -> Result<Vec<u64>> {
         if range.is_empty() {
             bail!("{arg}: the range {item:?} is empty; {expected}");
         }
+        let count = (range.end() - range.start()).saturating_add(1);
+        if count > (MAX_SEEDS - seeds.len()) as u64 {
+            bail!("{arg}: {text:?} lists more than {MAX_SEEDS} seeds; split the work into several lists");
+        }
         for s in range {
-            if seeds.contains(&s) {
+            if !seen.insert(s) {
                 bail!("{arg}: seed {s} appears twice in {text:?}");
             }
             seeds.push(s);
@@ -95,6 +103,10 @@ mod tests {
         assert_eq!(parse_seeds("1..4").unwrap(), [1, 2, 3]);
         assert_eq!(parse_seeds("5, 2,9").unwrap(), [5, 2, 9]);
         assert_eq!(parse_seeds("1..=2,7").unwrap(), [1, 2, 7]);
+        assert_eq!(parse_seeds("1..=1000000").unwrap().len(), MAX_SEEDS);
+        let err = parse_seeds("1..=100000000").unwrap_err().to_string();
+        assert!(err.contains("more than 1000000 seeds"), "{err}");
+        assert!(parse_seeds("0..=18446744073709551615").is_err());
         for bad in ["", "1..", "a..=3", "3..=1", "2..2", "1,,2", "-1", "1,1"] {
             assert!(parse_seeds(bad).is_err(), "{bad}");
         }

@@ -25,6 +25,7 @@ pub mod differences;
 pub mod error;
 pub mod fastexp;
 pub mod kinematics;
+pub mod memory;
 pub mod model;
 pub mod observer;
 pub mod optim;

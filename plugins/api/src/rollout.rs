@@ -87,6 +87,14 @@ impl RolloutSettings {
         if let Some(m) = &self.x0_mean {
             crate::error::check_vector("rollout.x0_mean", m, nx)?;
         }
+        // A trial keeps its true and measured states and its inputs, in a few copies.
+        crate::memory::check_fits(
+            "rollout.horizon",
+            &format!("a trial of {steps} steps"),
+            steps * (2 * nx + 1) as f64 * 8.0 * 4.0,
+            crate::memory::total_bytes(),
+            "shorten the horizon",
+        )?;
         Ok(steps as usize)
     }
 

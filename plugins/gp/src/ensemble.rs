@@ -125,6 +125,7 @@ impl Ensemble {
         if states.is_empty() {
             return Err(Error::invalid("GP fit", "no transitions to fit on"));
         }
+        check_fit_size(states.len(), ebpilco_api::memory::total_bytes(), observer)?;
         let mut z = Vec::with_capacity(states.len() * dim);
         for (x, u) in states.iter().zip(inputs) {
             features.row(x, u, &mut z);
@@ -416,4 +417,63 @@ pub fn deserialize_model<'de, D: Deserializer<'de>>(d: D) -> Result<(GpConfig, O
         None => None,
     };
     Ok((config, fitted))
+}
+
+/// Points above which an exact fit warns that it may take minutes (each likelihood
+/// evaluation factorises an n × n matrix, ~n³/3 flops).
+const SLOW_FIT_POINTS: usize = 3000;
+
+/// Refuses an exact fit on `n` points whose n × n matrices (the kernel, its Cholesky
+/// factor and a workspace) exceed the machine's memory `total`, naming the most
+/// points that fit; warns when the fit will be slow.
+pub(crate) fn check_fit_size(n: usize, total: Option<f64>, observer: &mut dyn Observer) -> Result<()> {
+    const COPIES: f64 = 3.0 * 8.0;
+    let at_most = total.map_or(String::new(), |t| {
+        format!("at most {} points fit", (t / COPIES).sqrt().floor())
+    });
+    ebpilco_api::memory::check_fits(
+        "GP fit",
+        &format!("an exact GP on {n} points"),
+        (n as f64).powi(2) * COPIES,
+        total,
+        &format!("{at_most}: fit on fewer transitions (shorter or fewer trials)"),
+    )?;
+    if n > SLOW_FIT_POINTS {
+        observer.warning(&format!(
+            "an exact GP on {n} points: each of the fit's likelihood evaluations factorises a {n} × {n} matrix (~{:.0e} flops), so the fit may take minutes",
+            (n as f64).powi(3) / 3.0
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod size_tests {
+    use super::check_fit_size;
+    use ebpilco_api::observer::Recorder;
+
+    #[test]
+    fn a_fit_larger_than_memory_is_refused_and_a_slow_one_warned() {
+        let mut seen = Recorder::default();
+        let err = check_fit_size(100_000, Some(25.0e9), &mut seen)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(
+                "an exact GP on 100000 points needs about 240.0 GB, more than this machine's 25.0 GB"
+            ) && err.contains("at most 32274 points fit"),
+            "{err}"
+        );
+        check_fit_size(5_000, Some(25.0e9), &mut seen).unwrap();
+        assert!(
+            seen.warnings.iter().any(|w| w.contains("5000 × 5000")),
+            "{:?}",
+            seen.warnings
+        );
+        let mut quiet = Recorder::default();
+        check_fit_size(900, Some(25.0e9), &mut quiet).unwrap();
+        assert!(quiet.warnings.is_empty());
+        // Unknown memory: nothing is refused.
+        check_fit_size(100_000, None, &mut quiet).unwrap();
+    }
 }

@@ -57,6 +57,14 @@ impl ParticleRollout {
                 "needs at least one particle and two steps",
             ));
         }
+        // Per step and particle: states, noise, stds, inputs, a cost (the tapes come on top).
+        ebpilco_api::memory::check_fits(
+            "McPilco.particles",
+            &format!("a rollout of {m} particles over {steps} steps"),
+            steps as f64 * m as f64 * (4 * nx + nu + 1) as f64 * 8.0,
+            ebpilco_api::memory::total_bytes(),
+            "use fewer particles or a shorter horizon",
+        )?;
         let tapes = |f: &dyn Fn() -> Result<Tape>| (0..steps).map(|_| f()).collect::<Result<Vec<_>>>();
         Ok(ParticleRollout {
             m,

@@ -43,7 +43,18 @@ impl Stage for McPilcoTrials {
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         self.cost
             .bind(spec)
-            .map_err(|e| Error::invalid("McPilcoTrials [stages.cost]", e.to_string()))
+            .map_err(|e| Error::invalid("McPilcoTrials [stages.cost]", e.to_string()))?;
+        // The particles alone, over the shortest rollout: refused here, before any trial,
+        // when even that exceeds the machine (the full estimate is checked per trial).
+        let (nx, nu) = (spec.state_dim(), spec.input_dim());
+        let p = self.optimizer.particles as f64;
+        ebpilco_api::memory::check_fits(
+            "McPilco.particles",
+            &format!("a rollout of {} particles", self.optimizer.particles),
+            2.0 * p * (4 * nx + nu + 1) as f64 * 8.0,
+            ebpilco_api::memory::total_bytes(),
+            "use fewer particles",
+        )
     }
 
     fn check(&self, tables: Tables) -> Result<()> {
