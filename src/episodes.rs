@@ -44,7 +44,7 @@ impl Episodes<'_> {
         (0..count)
             .map(|episode| {
                 let mut rng = trial_rng(self.seed, episode);
-                let x0 = sample_x0(self.x_mean, self.settings.x0_var, &mut rng);
+                let x0 = sample_x0(self.x_mean, self.settings.x0_var, &mut rng)?;
                 let rollout = closed_loop(
                     plant,
                     &x0,

@@ -42,7 +42,7 @@ impl Stage for RandomExploration {
             &ctx.rollout.mean(&ctx.plant.rest_state()),
             ctx.rollout.x0_var,
             ctx.rng,
-        );
+        )?;
         let rollout = closed_loop(
             ctx.plant,
             &x0,

@@ -104,10 +104,24 @@ impl RolloutSettings {
     }
 }
 
-/// Draws `x0 ~ N(mean, var·I)`.
-pub fn sample_x0(mean: &[f64], var: f64, rng: &mut impl Rng) -> Vec<f64> {
-    let normal = Normal::new(0.0, var.sqrt()).expect("finite non-negative std");
-    mean.iter().map(|m| m + normal.sample(rng)).collect()
+/// Draws `x0 ~ N(mean, var·I)`; a negative or non-finite `var` is an error.
+///
+/// ```
+/// use rand::SeedableRng;
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+/// let x0 = ebpilco_api::rollout::sample_x0(&[0.0, 1.0], 1e-4, &mut rng).unwrap();
+/// assert!((x0[1] - 1.0).abs() < 0.1);
+/// assert!(ebpilco_api::rollout::sample_x0(&[0.0], -1.0, &mut rng).is_err());
+/// ```
+pub fn sample_x0(mean: &[f64], var: f64, rng: &mut impl Rng) -> Result<Vec<f64>> {
+    if !(var.is_finite() && var >= 0.0) {
+        return Err(Error::invalid(
+            "rollout.x0_var",
+            format!("must be a finite number ≥ 0, got {var}"),
+        ));
+    }
+    let normal = Normal::new(0.0, var.sqrt()).map_err(|e| Error::invalid("rollout.x0_var", e.to_string()))?;
+    Ok(mean.iter().map(|m| m + normal.sample(rng)).collect())
 }
 
 /// Runs `steps` control steps on `plant` from `x0`: at each step the controller sees

@@ -221,7 +221,7 @@ impl Ensemble {
         let targets = entries
             .iter()
             .map(|&i| Target {
-                name: format!("delta {}", spec.state_names[i]),
+                name: delta_name(spec, i),
                 values: data
                     .states
                     .iter()
@@ -315,6 +315,70 @@ struct StoredOutput {
     targets: Vec<f64>,
 }
 
+/// The name of the GP that predicts the change of state entry `i`.
+pub fn delta_name(spec: &SystemSpec, i: usize) -> String {
+    format!("delta {}", spec.state_names[i])
+}
+
+/// Refuses a stored GP whose hyperparameters or training data cannot predict (a
+/// hand-edited or corrupted model file): each error names the output and the key.
+fn check_stored(o: &StoredOutput) -> Result<()> {
+    let at = |key: String, why: String| Err(Error::invalid(format!("fitted GP {}: {key}", o.name), why));
+    let h = &o.hyperparameters;
+    if let Some((i, l)) = h
+        .lengthscales
+        .iter()
+        .enumerate()
+        .find(|(_, l)| !(l.is_finite() && **l > 0.0))
+    {
+        return at(
+            format!("lengthscales[{}]", i + 1),
+            format!("must be a positive finite number, got {l}"),
+        );
+    }
+    if !(h.signal_std.is_finite() && h.signal_std > 0.0) {
+        return at(
+            "signal_std".into(),
+            format!("must be a positive finite number, got {}", h.signal_std),
+        );
+    }
+    if !(h.noise_std.is_finite() && h.noise_std >= 0.0) {
+        return at(
+            "noise_std".into(),
+            format!("must be a finite number ≥ 0, got {}", h.noise_std),
+        );
+    }
+    if let Some(p) = &h.polynomial {
+        let mut values: Vec<f64> = p.linear.clone();
+        values.push(p.offset);
+        if let Some(q) = &p.quadratic {
+            values.extend(q.a.iter().chain(&q.b));
+        }
+        if values.iter().any(|v| !v.is_finite()) {
+            return at("polynomial".into(), "must hold finite numbers only".into());
+        }
+    }
+    if o.inputs.is_empty() {
+        return at(
+            "inputs".into(),
+            "a fitted GP needs at least one training input".into(),
+        );
+    }
+    if let Some(r) = o.inputs.iter().position(|r| r.iter().any(|v| !v.is_finite())) {
+        return at(
+            format!("inputs[{}]", r + 1),
+            "must hold finite numbers only".into(),
+        );
+    }
+    if let Some(r) = o.targets.iter().position(|v| !v.is_finite()) {
+        return at(
+            format!("targets[{}]", r + 1),
+            format!("must be a finite number, got {}", o.targets[r]),
+        );
+    }
+    Ok(())
+}
+
 /// The serialised form of an ensemble.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -341,8 +405,23 @@ impl Ensemble {
         }
     }
 
-    fn from_stored(s: StoredEnsemble) -> Result<Self> {
+    fn from_stored(s: StoredEnsemble, expected: &dyn Fn(&SystemSpec) -> Result<Vec<String>>) -> Result<Self> {
         s.spec.check()?;
+        // As many outputs as the model type predicts on this spec, in its order.
+        let names = expected(&s.spec)?;
+        let found: Vec<&str> = s.outputs.iter().map(|o| o.name.as_str()).collect();
+        if found != names.iter().map(String::as_str).collect::<Vec<_>>() {
+            return Err(Error::invalid(
+                "outputs",
+                format!(
+                    "this model type needs {} fitted GP(s) on its spec ({}), the file has {} ({})",
+                    names.len(),
+                    names.join(", "),
+                    found.len(),
+                    found.join(", ")
+                ),
+            ));
+        }
         let features = FeatureMap::new(&s.spec);
         let dim = features.dim();
         let mut outputs = Vec::with_capacity(s.outputs.len());
@@ -368,6 +447,7 @@ impl Ensemble {
                     format!("its polynomial kernel part needs {dim} scales per factor"),
                 ));
             }
+            check_stored(&o)?;
             let z = o.inputs.concat();
             outputs.push(Output {
                 posterior: Posterior::new(o.hyperparameters, z, o.targets, &o.name)?,
@@ -401,7 +481,13 @@ pub fn serialize_model<S: Serializer>(
 
 /// Inverse of [`serialize_model`]: the config (unknown keys rejected) and, when a
 /// `fitted` key is present, the rebuilt posterior.
-pub fn deserialize_model<'de, D: Deserializer<'de>>(d: D) -> Result<(GpConfig, Option<Ensemble>), D::Error> {
+///
+/// `expected` gives the names of the outputs the model type fits on a spec (an error
+/// when the spec does not suit the type); the stored outputs must be exactly those.
+pub fn deserialize_model<'de, D: Deserializer<'de>>(
+    d: D,
+    expected: &dyn Fn(&SystemSpec) -> Result<Vec<String>>,
+) -> Result<(GpConfig, Option<Ensemble>), D::Error> {
     use serde::de::Error as _;
     let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
     let fitted = map.remove("fitted");
@@ -412,7 +498,10 @@ pub fn deserialize_model<'de, D: Deserializer<'de>>(d: D) -> Result<(GpConfig, O
         Some(v) => {
             let stored: StoredEnsemble =
                 serde_json::from_value(v).map_err(|e| D::Error::custom(format!("fitted: {e}")))?;
-            Some(Ensemble::from_stored(stored).map_err(|e| D::Error::custom(format!("fitted: {e}")))?)
+            Some(
+                Ensemble::from_stored(stored, expected)
+                    .map_err(|e| D::Error::custom(format!("fitted: {e}")))?,
+            )
         }
         None => None,
     };

@@ -7,7 +7,7 @@ use ebpilco_api::{
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
-use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
+use crate::ensemble::{Ensemble, delta_name, deserialize_model, serialize_model};
 use crate::model_common::{begin_backward, fitted, new_tape, predict_latents};
 
 const NAME: &str = "FullStateGp";
@@ -43,7 +43,10 @@ impl Serialize for FullStateGp {
 
 impl<'de> Deserialize<'de> for FullStateGp {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (config, fitted) = deserialize_model(d)?;
+        let expected = |spec: &SystemSpec| -> ebpilco_api::Result<Vec<String>> {
+            Ok((0..spec.state_dim()).map(|i| delta_name(spec, i)).collect())
+        };
+        let (config, fitted) = deserialize_model(d, &expected)?;
         Ok(FullStateGp { config, fitted })
     }
 }

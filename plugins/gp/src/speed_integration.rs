@@ -8,7 +8,7 @@ use ebpilco_api::{
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
-use crate::ensemble::{Ensemble, deserialize_model, serialize_model};
+use crate::ensemble::{Ensemble, delta_name, deserialize_model, serialize_model};
 use crate::model_common::{begin_backward, fitted, new_tape, predict_latents};
 
 const NAME: &str = "SpeedIntegrationGp";
@@ -65,10 +65,13 @@ impl Serialize for SpeedIntegrationGp {
 
 impl<'de> Deserialize<'de> for SpeedIntegrationGp {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (config, fitted) = deserialize_model(d)?;
-        if let Some(f) = &fitted {
-            pairs(&f.spec).map_err(serde::de::Error::custom)?;
-        }
+        let expected = |spec: &SystemSpec| -> Result<Vec<String>> {
+            Ok(pairs(spec)?
+                .iter()
+                .map(|pv| delta_name(spec, pv.velocity))
+                .collect())
+        };
+        let (config, fitted) = deserialize_model(d, &expected)?;
         Ok(SpeedIntegrationGp { config, fitted })
     }
 }

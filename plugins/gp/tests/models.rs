@@ -705,3 +705,69 @@ fn a_fitted_signal_std_starts_at_the_targets_scale_and_a_fixed_one_at_the_refere
     };
     assert_eq!(given.initial(2, &y).unwrap().signal_std, 3.0);
 }
+
+/// An edited model file is refused with the key that is wrong, never a panic or a
+/// model that predicts NaN: outputs missing, extra or out of order, and hyperparameters
+/// or training data no fit could have produced.
+#[test]
+fn edited_model_files_are_refused_naming_the_key() {
+    let d = data(7, 30, 0.01);
+    let mut model = SpeedIntegrationGp::new(GpConfig::default()).unwrap();
+    model.fit(&spec(), &d, &mut Silent).unwrap();
+    let boxed: Box<dyn DynamicsModel> = Box::new(model);
+    let good: serde_json::Value = serde_json::to_value(&boxed).unwrap();
+    let load = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = good.clone();
+        edit(&mut v);
+        serde_json::from_value::<Box<dyn DynamicsModel>>(v)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    };
+    load(&|_| ()).unwrap();
+    let outputs = |v: &mut serde_json::Value| v["fitted"]["outputs"].as_array_mut().unwrap().clone();
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
+        (
+            Box::new(|v| v["fitted"]["outputs"] = serde_json::json!([])),
+            "needs 2 fitted GP(s) on its spec (delta p_dot, delta q_dot), the file has 0",
+        ),
+        (
+            Box::new(|v| {
+                let first = outputs(v)[0].clone();
+                v["fitted"]["outputs"].as_array_mut().unwrap().push(first);
+            }),
+            "the file has 3",
+        ),
+        (
+            Box::new(|v| {
+                let mut o = outputs(v);
+                o.reverse();
+                v["fitted"]["outputs"] = serde_json::Value::Array(o);
+            }),
+            "the file has 2 (delta q_dot, delta p_dot)",
+        ),
+        (
+            Box::new(|v| v["fitted"]["outputs"][1]["hyperparameters"]["lengthscales"][2] = (-1.0).into()),
+            "fitted GP delta q_dot: lengthscales[3]: must be a positive finite number, got -1",
+        ),
+        (
+            Box::new(|v| v["fitted"]["outputs"][0]["hyperparameters"]["noise_std"] = (-0.1).into()),
+            "fitted GP delta p_dot: noise_std: must be a finite number ≥ 0, got -0.1",
+        ),
+        (
+            Box::new(|v| v["fitted"]["outputs"][0]["hyperparameters"]["signal_std"] = 0.0.into()),
+            "signal_std: must be a positive finite number",
+        ),
+        (
+            Box::new(|v| {
+                v["fitted"]["outputs"][0]["inputs"] = serde_json::json!([]);
+                v["fitted"]["outputs"][0]["targets"] = serde_json::json!([]);
+            }),
+            "inputs: a fitted GP needs at least one training input",
+        ),
+    ];
+    for (i, (edit, expected)) in cases.iter().enumerate() {
+        let err = load(edit.as_ref()).expect_err(&format!("case {i} was accepted"));
+        assert!(err.contains(expected), "case {i}: {err}");
+    }
+}

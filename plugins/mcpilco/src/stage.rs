@@ -98,7 +98,7 @@ impl Stage for McPilcoTrials {
 
         let start = Instant::now();
         let nu = ctx.spec.input_dim();
-        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng);
+        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng)?;
         let applied = policy.clone();
         let rollout = closed_loop(
             ctx.plant,
