@@ -724,7 +724,9 @@ fn edited_model_files_are_refused_naming_the_key() {
             .map_err(|e| e.to_string())
     };
     load(&|_| ()).unwrap();
-    let outputs = |v: &mut serde_json::Value| v["fitted"]["outputs"].as_array_mut().unwrap().clone();
+    fn outputs(v: &serde_json::Value) -> Vec<serde_json::Value> {
+        v["fitted"]["outputs"].as_array().unwrap().clone()
+    }
     type Edit = Box<dyn Fn(&mut serde_json::Value)>;
     let cases: Vec<(Edit, &str)> = vec![
         (
