@@ -372,23 +372,34 @@ impl Runner {
             return Ok(0);
         }
         for t in 0..done {
-            let r: Rollout = serde_json::from_str(&read(self.trial_dir(t).join("rollout.json"))?)
-                .map_err(|e| Error::invalid(format!("trial {t} rollout.json"), e.to_string()))?;
+            let unreadable = |path: PathBuf| {
+                move |e: serde_json::Error| {
+                    Error::invalid(path.display().to_string(), format!("unreadable: {e}"))
+                }
+            };
+            let path = self.trial_dir(t).join("rollout.json");
+            let r: Rollout = serde_json::from_str(&read(path.clone())?).map_err(unreadable(path))?;
             data.push_trajectory(&r.measured, &r.inputs);
             // Each trial's own metrics.json (written before its state.json) is the
             // record; summary.json may lag one trial behind a kill.
+            let path = self.trial_dir(t).join("metrics.json");
             let metrics: serde_json::Value =
-                serde_json::from_str(&read(self.trial_dir(t).join("metrics.json"))?)
-                    .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?;
-            summary.trials.push(
-                serde_json::from_value(metrics["metrics"].clone())
-                    .map_err(|e| Error::invalid(format!("trial {t} metrics.json"), e.to_string()))?,
-            );
+                serde_json::from_str(&read(path.clone())?).map_err(unreadable(path.clone()))?;
+            summary
+                .trials
+                .push(serde_json::from_value(metrics["metrics"].clone()).map_err(unreadable(path))?);
         }
         summary.seconds = summary.trials.iter().map(|t| t.seconds).sum();
         let last = self.trial_dir(done - 1);
-        let state: RunState = serde_json::from_str(&read(last.join("state.json"))?)
-            .map_err(|e| Error::invalid("state.json", e.to_string()))?;
+        let state_path = last.join("state.json");
+        let state: RunState = serde_json::from_str(&read(state_path.clone())?).map_err(|e| {
+            Error::invalid(
+                state_path.display().to_string(),
+                format!(
+                    "trial {done}'s resume state is unreadable ({e}); delete that trial's folder to resume from the trial before it"
+                ),
+            )
+        })?;
         *stages = state.stages;
         *shared = state.shared;
         let model_file = last.join("model.json");

@@ -41,6 +41,8 @@ impl Table {
             line,
             message,
         };
+        // A byte-order mark (spreadsheet exports write one) is not part of the header.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lines = text
             .lines()
             .enumerate()

@@ -79,10 +79,34 @@ impl Clone for Box<dyn Plant> {
 /// Returns the visited states including `x0`, so `inputs.len() + 1` rows.
 pub fn rollout(plant: &mut dyn Plant, x0: &[f64], inputs: &[Vec<f64>]) -> Result<Vec<Vec<f64>>> {
     plant.reset(x0)?;
+    let dt = plant.spec().dt;
     let mut states = Vec::with_capacity(inputs.len() + 1);
-    states.push(plant.state());
-    for u in inputs {
-        states.push(plant.step(u)?);
+    states.push(finite_state(plant.state(), 0, dt)?);
+    for (k, u) in inputs.iter().enumerate() {
+        states.push(finite_state(plant.step(u)?, k + 1, dt)?);
     }
     Ok(states)
+}
+
+/// `x`, the plant's state after `step` steps of `dt` s, or an error when an entry is
+/// not finite: a NaN or infinite state (extreme parameters or initial state) would
+/// otherwise flow silently into every result computed from it.
+///
+/// ```
+/// use ebpilco_api::plant::finite_state;
+/// assert!(finite_state(vec![0.0, 1.0], 3, 0.05).is_ok());
+/// let err = finite_state(vec![0.0, f64::NAN], 3, 0.05).unwrap_err();
+/// assert!(err.to_string().contains("after step 3 (t = 0.15 s)"));
+/// ```
+pub fn finite_state(x: Vec<f64>, step: usize, dt: f64) -> Result<Vec<f64>> {
+    if x.iter().all(|v| v.is_finite()) {
+        return Ok(x);
+    }
+    let t = (step as f64 * dt * 1e9).round() / 1e9;
+    Err(crate::error::Error::Numerical {
+        what: "plant".into(),
+        reason: format!(
+            "the state is not finite after step {step} (t = {t} s): {x:?}; the plant's parameters or initial state drive it beyond floating-point range"
+        ),
+    })
 }

@@ -138,14 +138,15 @@ pub fn closed_loop<R: Rng>(
     let normal = Normal::new(0.0, noise_std).map_err(|e| Error::invalid("noise_std", e.to_string()))?;
     let measure = |x: &[f64], rng: &mut R| -> Vec<f64> { x.iter().map(|v| v + normal.sample(rng)).collect() };
     plant.reset(x0)?;
+    let dt = plant.spec().dt;
     let mut out = Rollout::default();
-    let mut x = plant.state();
+    let mut x = crate::plant::finite_state(plant.state(), 0, dt)?;
     for t in 0..steps {
         let y = measure(&x, rng);
         let u = controller(&y, t, rng)?;
         out.true_states.push(x);
         out.measured.push(y);
-        x = plant.step(&u)?;
+        x = crate::plant::finite_state(plant.step(&u)?, t + 1, dt)?;
         out.inputs.push(u);
     }
     out.measured.push(measure(&x, rng));

@@ -122,28 +122,68 @@ pub struct OptimizationReport {
 const NAN_RETRIES: usize = 10;
 
 impl McPilco {
-    /// Checks the settings.
+    /// Checks the settings; an error names the first key that breaks its rule.
     pub fn check(&self) -> Result<()> {
-        let ok = self.particles > 0
-            && self.lr > 0.0
-            && self.lr_min > 0.0
-            && self.lr_min <= self.lr
-            && (0.0..1.0).contains(&self.dropout)
-            && self.dropout_reduction >= 0.0
-            && self.alpha > 0.0
-            && self.alpha < 1.0
-            && self.threshold > 0.0
-            && self.window > 0
-            && self.blocks > 0
-            && (self.revert_ratio == 0.0 || self.revert_ratio >= 1.0)
-            && (self.backtrack_ratio == 0.0 || self.backtrack_ratio > 1.0);
-        if ok {
-            Ok(())
-        } else {
-            Err(Error::invalid(
-                "McPilco",
-                "needs particles ≥ 1, 0 < lr_min ≤ lr, 0 ≤ dropout < 1, 0 < alpha < 1, threshold > 0, window ≥ 1, revert_ratio 0 or ≥ 1, backtrack_ratio 0 or > 1",
-            ))
+        let rules: [(&str, bool, &str, String); 11] = [
+            ("particles", self.particles > 0, "≥ 1", self.particles.to_string()),
+            (
+                "lr",
+                self.lr > 0.0 && self.lr.is_finite(),
+                "a finite number > 0",
+                self.lr.to_string(),
+            ),
+            (
+                "lr_min",
+                self.lr_min > 0.0 && self.lr_min <= self.lr,
+                "> 0 and ≤ lr",
+                format!("{} (lr {})", self.lr_min, self.lr),
+            ),
+            (
+                "dropout",
+                (0.0..1.0).contains(&self.dropout),
+                "in [0, 1)",
+                self.dropout.to_string(),
+            ),
+            (
+                "dropout_reduction",
+                self.dropout_reduction >= 0.0 && self.dropout_reduction.is_finite(),
+                "a finite number ≥ 0",
+                self.dropout_reduction.to_string(),
+            ),
+            (
+                "alpha",
+                self.alpha > 0.0 && self.alpha < 1.0,
+                "in (0, 1)",
+                self.alpha.to_string(),
+            ),
+            (
+                "threshold",
+                self.threshold > 0.0 && self.threshold.is_finite(),
+                "a finite number > 0",
+                self.threshold.to_string(),
+            ),
+            ("window", self.window > 0, "≥ 1", self.window.to_string()),
+            ("blocks", self.blocks > 0, "≥ 1", self.blocks.to_string()),
+            (
+                "revert_ratio",
+                self.revert_ratio == 0.0 || (self.revert_ratio >= 1.0 && self.revert_ratio.is_finite()),
+                "0 (off) or a finite number ≥ 1",
+                self.revert_ratio.to_string(),
+            ),
+            (
+                "backtrack_ratio",
+                self.backtrack_ratio == 0.0
+                    || (self.backtrack_ratio > 1.0 && self.backtrack_ratio.is_finite()),
+                "0 (off) or a finite number > 1",
+                self.backtrack_ratio.to_string(),
+            ),
+        ];
+        match rules.iter().find(|(_, ok, _, _)| !ok) {
+            Some((key, _, rule, got)) => Err(Error::invalid(
+                format!("McPilco.{key}"),
+                format!("must be {rule}, got {got}"),
+            )),
+            None => Ok(()),
         }
     }
 

@@ -265,6 +265,13 @@ impl Builder<'_> {
             _ if limit.lower.is_nan() || limit.upper.is_nan() => {
                 return Err(err("has a NaN position limit".into()));
             }
+            _ if limit.lower > limit.upper => {
+                return Err(err(format!(
+                    "<limit lower=\"{}\" upper=\"{}\">: lower is above upper; swap them (or give neither, for no limit)",
+                    limit.lower, limit.upper
+                )));
+            }
+            // Equal bounds: urdf-rs's reading of a <limit> without lower and upper.
             _ => (limit.lower < limit.upper).then_some([limit.lower, limit.upper]),
         };
         let (damping, friction) = joint

@@ -399,3 +399,14 @@ fn joints_that_move_no_mass_together() {
     );
     rejected(&urdf, &["joint 'elbow'", "without moving any mass"]);
 }
+
+#[test]
+fn inverted_position_limits() {
+    rejected(
+        &edited(
+            r#"<limit lower="-100" upper="100""#,
+            r#"<limit lower="100" upper="-100""#,
+        ),
+        &["joint 'cart'", "lower is above upper", "swap them"],
+    );
+}
