@@ -1,0 +1,99 @@
+//! Bad input gets a clear error naming what is wrong, and harmless oddities (a
+//! byte-order mark) are accepted.
+
+mod common;
+
+use common::{ebpilco, stderr, stdout, write};
+
+const PLANT: &str = "models/cartpole/simulate.toml";
+
+#[test]
+fn a_state_driven_beyond_floating_point_range_is_an_error_not_nan_rows() {
+    let err = stderr(&ebpilco(&[
+        "simulate",
+        PLANT,
+        "--inputs",
+        "models/cartpole/inputs-sine.csv",
+        "--x0",
+        "0,0,1e300,1e300",
+    ]));
+    assert!(
+        err.contains("the state is not finite after step 1 (t = 0.05 s)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_byte_order_mark_before_a_csv_header_is_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let plain = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/inputs-sine.csv"),
+    )
+    .unwrap();
+    let with_bom = write(dir.path(), "bom.csv", &format!("\u{feff}{plain}"));
+    let a = stdout(&ebpilco(&[
+        "simulate",
+        PLANT,
+        "--inputs",
+        "models/cartpole/inputs-sine.csv",
+    ]));
+    let b = stdout(&ebpilco(&[
+        "simulate",
+        PLANT,
+        "--inputs",
+        with_bom.to_str().unwrap(),
+    ]));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn mc_pilco_names_the_one_broken_key() {
+    for (set, expected) in [
+        (
+            "stages.4.optimizer.lr_min=0.1",
+            "McPilco.lr_min: must be > 0 and ≤ lr, got 0.1 (lr 0.0002)",
+        ),
+        (
+            "stages.4.optimizer.alpha=1.0",
+            "McPilco.alpha: must be in (0, 1), got 1",
+        ),
+        (
+            "stages.4.optimizer.backtrack_ratio=0.5",
+            "McPilco.backtrack_ratio: must be 0 (off) or a finite number > 1",
+        ),
+    ] {
+        let err = stderr(&ebpilco(&[
+            "check",
+            "models/pendubot/eb-mc-pilco.toml",
+            "--set",
+            set,
+        ]));
+        assert!(err.contains(expected), "{set}: {err}");
+        assert!(!err.contains("particles ≥ 1"), "every rule listed: {err}");
+    }
+}
+
+#[test]
+fn a_truncated_resume_state_names_its_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            "models/cartpole/gp-ilqr.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ebpilco(&args)
+    };
+    stdout(&run(&["--max-trials", "2"]));
+    let state = out.join("trial_001/state.json");
+    let text = std::fs::read_to_string(&state).unwrap();
+    std::fs::write(&state, &text[..text.len() / 2]).unwrap();
+    let err = stderr(&run(&["--resume"]));
+    assert!(
+        err.contains("trial_001/state.json") && err.contains("trial 2's resume state is unreadable"),
+        "{err}"
+    );
+}
