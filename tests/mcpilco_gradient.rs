@@ -1,6 +1,7 @@
 //! The end-to-end gradient of MC-PILCO: dJ/dθ by one reverse pass through cost,
 //! sampling, GP model and RBF policy, against Richardson-extrapolated central
-//! differences of J with the same noise draws (same seed), dropout included.
+//! differences of J with the same noise draws (same seed), dropout and the policy's
+//! measurement noise included.
 
 use ebpilco::api::observer::Silent;
 use ebpilco::api::testing::{rel_error, richardson};
@@ -26,6 +27,7 @@ fn policy(spec: &ebpilco::api::SystemSpec) -> RbfPolicy {
 
 /// The relative error of the reverse-pass dJ/dθ against finite differences, for 5
 /// particles over `steps` steps from `x0` (noise seed 17); prints `label`.
+#[allow(clippy::too_many_arguments)]
 fn gradient_error(
     model: &SpeedIntegrationGp,
     policy: &RbfPolicy,
@@ -33,9 +35,11 @@ fn gradient_error(
     x0: &[f64],
     steps: usize,
     dropout: f64,
+    measurement_std: f64,
     label: &str,
 ) -> f64 {
     let mut rollout = ParticleRollout::new(model, policy, 5, steps).unwrap();
+    rollout.set_measurement_std(measurement_std);
     let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
         let mut rng = ChaCha8Rng::seed_from_u64(17);
         rollout
@@ -81,9 +85,18 @@ fn particle_gradient_matches_finite_differences() {
     model.fit(&spec, &data, &mut Silent).unwrap();
     let policy = policy(&spec);
     let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
-    for dropout in [0.0, 0.25] {
-        let label = format!("dropout {dropout}");
-        let e = gradient_error(&model, &policy, cost.as_ref(), &[0.0; 4], 8, dropout, &label);
+    for (dropout, noise) in [(0.0, 0.0), (0.25, 0.0), (0.0, 0.05), (0.25, 0.05)] {
+        let label = format!("dropout {dropout}, measurement noise {noise}");
+        let e = gradient_error(
+            &model,
+            &policy,
+            cost.as_ref(),
+            &[0.0; 4],
+            8,
+            dropout,
+            noise,
+            &label,
+        );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
 }
@@ -106,7 +119,16 @@ fn pendubot_particle_gradient_matches_finite_differences() {
     let x0 = [2.9, 0.0, 0.2, 0.0];
     for steps in [8, 40] {
         let label = format!("{steps} steps");
-        let e = gradient_error(&model, &policy, cfg.report_cost.as_ref(), &x0, steps, 0.0, &label);
+        let e = gradient_error(
+            &model,
+            &policy,
+            cfg.report_cost.as_ref(),
+            &x0,
+            steps,
+            0.0,
+            0.0,
+            &label,
+        );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
 }

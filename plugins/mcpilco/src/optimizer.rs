@@ -70,6 +70,13 @@ pub struct McPilco {
     /// does not find its way back.
     #[serde(skip_serializing_if = "is_zero")]
     pub backtrack_ratio: f64,
+    /// Std of the measurement noise the policy sees in the particle simulation, in the
+    /// state's units: each particle's policy input is its state plus `N(0, std²)` per
+    /// entry, drawn fresh each step, as on the plant the policy acts on measured
+    /// states. 0 (default, the reference): the policy sees the particle's state. Set it
+    /// to the `[rollout] noise_std` to optimise for the noisy loop the policy will run in.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub measurement_noise: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -94,6 +101,7 @@ impl Default for McPilco {
             scaled_steps: false,
             revert_ratio: 0.0,
             backtrack_ratio: 0.0,
+            measurement_noise: 0.0,
         }
     }
 }
@@ -124,7 +132,7 @@ const NAN_RETRIES: usize = 10;
 impl McPilco {
     /// Checks the settings; an error names the first key that breaks its rule.
     pub fn check(&self) -> Result<()> {
-        let rules: [(&str, bool, &str, String); 11] = [
+        let rules: [(&str, bool, &str, String); 12] = [
             ("particles", self.particles > 0, "≥ 1", self.particles.to_string()),
             (
                 "lr",
@@ -176,6 +184,12 @@ impl McPilco {
                     || (self.backtrack_ratio > 1.0 && self.backtrack_ratio.is_finite()),
                 "0 (off) or a finite number > 1",
                 self.backtrack_ratio.to_string(),
+            ),
+            (
+                "measurement_noise",
+                self.measurement_noise >= 0.0 && self.measurement_noise.is_finite(),
+                "a finite number ≥ 0",
+                self.measurement_noise.to_string(),
             ),
         ];
         match rules.iter().find(|(_, ok, _, _)| !ok) {
@@ -249,6 +263,7 @@ impl McPilco {
         self.check()?;
         let budget = if first { self.first_steps } else { self.steps };
         let mut rollout = ParallelStep::new(model, &*policy, self.particles, horizon_steps, self.blocks)?;
+        rollout.set_measurement_std(self.measurement_noise);
         let mut report = OptimizationReport::default();
         let mut theta = policy.parameters();
         let mut grad = vec![0.0; theta.len()];

@@ -39,6 +39,14 @@ impl ParallelStep {
         Ok(ParallelStep { blocks })
     }
 
+    /// Measurement noise on what the policy sees, in every block (see
+    /// [`ParticleRollout::set_measurement_std`]).
+    pub fn set_measurement_std(&mut self, std: f64) {
+        for (rollout, _, _) in &mut self.blocks {
+            rollout.set_measurement_std(std);
+        }
+    }
+
     /// Forward only: `(J, Σ_t std)` with fresh draws (each block's stream seeded from `rng`).
     #[allow(clippy::too_many_arguments)]
     pub fn value(

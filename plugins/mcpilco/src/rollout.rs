@@ -22,6 +22,10 @@ pub struct ParticleRollout {
     /// Inputs per step, `M × nu` each.
     pub inputs: Vec<Vec<f64>>,
     eps: Vec<Vec<f64>>,
+    /// Std of the measurement noise the policy sees (0: none).
+    measurement_std: f64,
+    /// What the policy saw per step, `M × nx` each (empty without measurement noise).
+    measured: Vec<Vec<f64>>,
     std: Vec<Vec<f64>>,
     costs: Vec<Vec<f64>>,
     mean: Vec<f64>,
@@ -75,6 +79,8 @@ impl ParticleRollout {
             states: vec![vec![0.0; m * nx]; steps],
             inputs: vec![vec![0.0; m * nu]; steps],
             eps: vec![vec![0.0; m * nx]; steps],
+            measurement_std: 0.0,
+            measured: Vec::new(),
             std: vec![vec![0.0; m * nx]; steps],
             costs: vec![vec![0.0; m]; steps],
             mean: vec![0.0; m * nx],
@@ -90,6 +96,15 @@ impl ParticleRollout {
             d_u: vec![0.0; m * nu],
             weights: vec![1.0 / m as f64; m],
         })
+    }
+
+    /// Makes the policy see each particle's state plus `N(0, std²)` measurement noise
+    /// per entry, drawn fresh each step (0: the state itself).
+    pub fn set_measurement_std(&mut self, std: f64) {
+        self.measurement_std = std;
+        if std > 0.0 && self.measured.is_empty() {
+            self.measured = vec![vec![0.0; self.m * self.nx]; self.steps];
+        }
     }
 
     /// Number of particles.
@@ -121,17 +136,24 @@ impl ParticleRollout {
         }
         let (mut total, mut spread) = (0.0, 0.0);
         for t in 0..self.steps {
+            // The policy acts on what a sensor would report: the particle's state plus
+            // measurement noise (none by default, as the reference). The noise is additive,
+            // so the backward pass is unchanged: ∂(x + σε)/∂x = I.
+            let seen = if self.measurement_std > 0.0 {
+                let seen = &mut self.measured[t];
+                for (y, x) in seen.iter_mut().zip(&self.states[t]) {
+                    let e: f64 = StandardNormal.sample(rng);
+                    *y = x + self.measurement_std * e;
+                }
+                &self.measured[t]
+            } else {
+                &self.states[t]
+            };
             let dropout = (p_dropout > 0.0).then_some(Dropout {
                 p: p_dropout,
                 rng: &mut *rng,
             });
-            policy.act_batch(
-                &self.states[t],
-                t,
-                dropout,
-                &mut self.policy_tapes[t],
-                &mut self.inputs[t],
-            )?;
+            policy.act_batch(seen, t, dropout, &mut self.policy_tapes[t], &mut self.inputs[t])?;
             cost.batch_value(&self.states[t], &self.inputs[t], &mut self.costs[t]);
             let c = &self.costs[t];
             let mean_c = c.iter().sum::<f64>() / m as f64;
