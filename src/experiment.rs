@@ -86,6 +86,15 @@ impl ExperimentConfig {
         let spec = self.plant.spec();
         self.rollout.check(spec.dt, spec.state_dim())?;
         self.bind_plant_tables(&spec)?;
+        if let Some(policy) = &self.policy {
+            // The check a fresh run makes when it initialises the policy, made on a copy
+            // now, so that `check` refuses what `run` would (`basis = 0`, say).
+            use rand::SeedableRng;
+            policy
+                .clone()
+                .initialize(&spec, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
+                .map_err(|e| ebpilco_api::Error::invalid("[policy]", e.to_string()))?;
+        }
         if self.success.window > self.rollout.horizon + 1e-9 {
             return Err(ebpilco_api::Error::invalid(
                 "[success] `window`",

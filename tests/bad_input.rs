@@ -97,3 +97,14 @@ fn a_truncated_resume_state_names_its_file() {
         "{err}"
     );
 }
+
+#[test]
+fn check_refuses_a_policy_that_a_run_could_not_initialise() {
+    let err = stderr(&ebpilco(&[
+        "check",
+        "models/pendubot/eb-mc-pilco.toml",
+        "--set",
+        "policy.basis=0",
+    ]));
+    assert!(err.contains("[policy]: basis: must be at least 1"), "{err}");
+}
