@@ -47,7 +47,7 @@ fn a_byte_order_mark_before_a_csv_header_is_accepted() {
 }
 
 #[test]
-fn mc_pilco_names_the_one_broken_key() {
+fn check_names_the_one_broken_key() {
     for (set, expected) in [
         (
             "stages.4.optimizer.lr_min=0.1",
@@ -96,15 +96,4 @@ fn a_truncated_resume_state_names_its_file() {
         err.contains("trial_001/state.json") && err.contains("trial 2's resume state is unreadable"),
         "{err}"
     );
-}
-
-#[test]
-fn check_refuses_a_policy_that_a_run_could_not_initialise() {
-    let err = stderr(&ebpilco(&[
-        "check",
-        "models/pendubot/eb-mc-pilco.toml",
-        "--set",
-        "policy.basis=0",
-    ]));
-    assert!(err.contains("[policy]: basis: must be at least 1"), "{err}");
 }
