@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 
 use ebpilco_api::{Error, Result};
 
+use crate::fsutil::io;
+
 /// The lock file's name inside a run folder.
 pub const LOCK_FILE: &str = ".lock";
 
@@ -29,13 +31,6 @@ pub enum Start {
 pub struct RunLock {
     // The lock lives as long as this open file description.
     _file: File,
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    }
 }
 
 impl RunLock {

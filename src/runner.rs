@@ -28,7 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::ExperimentConfig;
-use crate::fsutil::write_atomic;
+use crate::fsutil::{io, write_atomic};
 use crate::run_assets;
 use crate::run_folder::{self, RunLock, Start};
 use crate::table::Table;
@@ -99,13 +99,6 @@ pub fn preparation_rng(seed: u64, trial: usize) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream((1u64 << 40) | trial as u64);
     rng
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
-    move |source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    }
 }
 
 fn json<T: Serialize + ?Sized>(value: &T) -> Result<String> {
