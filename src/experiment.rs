@@ -79,13 +79,24 @@ impl ExperimentConfig {
 
     /// Checks what no single table can and binds every table that needs the plant
     /// to its spec: the horizon against the plant's `dt`, the costs and the success
-    /// criterion against the spec (names, indices, links), the success window
+    /// criterion against the spec (names, indices, links), the model's and the
+    /// optimiser's settings against the spec (lengthscales, input weights), the success window
     /// against the horizon, and that every stage has the model, optimiser and cost it
     /// needs. Errors name the table.
     pub fn bind(&mut self) -> ebpilco_api::Result<()> {
         let spec = self.plant.spec();
         self.rollout.check(spec.dt, spec.state_dim())?;
         self.bind_plant_tables(&spec)?;
+        if let Some(model) = &self.model {
+            model
+                .check(&spec)
+                .map_err(|e| ebpilco_api::Error::invalid("[model]", e.to_string()))?;
+        }
+        if let Some(optimizer) = &self.optimizer {
+            optimizer
+                .check(&spec)
+                .map_err(|e| ebpilco_api::Error::invalid("[optimizer]", e.to_string()))?;
+        }
         if let Some(policy) = &self.policy {
             // The check a fresh run makes when it initialises the policy, made on a copy
             // now, so that `check` refuses what `run` would (`basis = 0`, say).
@@ -189,8 +200,17 @@ pub struct ModelTable {
 }
 
 impl ModelTable {
-    /// Loads the `[plant]` and `[model]` tables of the config file at `path`.
+    /// Loads the `[plant]` and `[model]` tables of the config file at `path` and
+    /// checks the model's settings against the plant (`DynamicsModel::check`).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        config::load(path)
+        let table: Self = config::load(path)?;
+        table.model.check(&table.plant.spec()).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            line: None,
+            table: "model".into(),
+            key: None,
+            message: e.to_string(),
+        })?;
+        Ok(table)
     }
 }

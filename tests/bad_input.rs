@@ -61,6 +61,21 @@ fn check_names_the_one_broken_key() {
             "stages.4.optimizer.backtrack_ratio=0.5",
             "McPilco.backtrack_ratio: must be 0 (off) or a finite number > 1",
         ),
+        // Settings that only the plant's spec can check, refused on load rather
+        // than at the first fit, plan or policy initialisation of a run.
+        ("policy.basis=0", "[policy]: basis: must be at least 1"),
+        (
+            "optimizer.r_unsquashed=[-1.0]",
+            "[optimizer]: r_unsquashed: entries must be finite and non-negative, got -1",
+        ),
+        (
+            "optimizer.r_unsquashed=[0.01,0.01]",
+            "[optimizer]: r_unsquashed: has 2 entries for 1 inputs",
+        ),
+        (
+            "model.lengthscales=[1.0,1.0]",
+            "[model]: lengthscales: the model has 7 GP features, 2 lengthscales were given",
+        ),
     ] {
         let err = stderr(&ebpilco(&[
             "check",

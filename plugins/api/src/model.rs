@@ -146,6 +146,13 @@ pub trait DynamicsModel: std::fmt::Debug + Send + Sync {
     /// The spec the model was fitted for; `None` before the first fit.
     fn spec(&self) -> Option<&SystemSpec>;
 
+    /// Checks the model's settings against the plant's `spec` before any data is
+    /// seen (one lengthscale per feature, say), so that a config is refused on load
+    /// rather than at the first fit. Errors name the key. Default: nothing to check.
+    fn check(&self, _spec: &SystemSpec) -> Result<()> {
+        Ok(())
+    }
+
     /// For each state entry, which independent standard-normal draw drives its
     /// sample. Entries that share a source are perfectly correlated: the
     /// speed-integration model integrates one sampled velocity change into both the

@@ -28,6 +28,17 @@ impl Bounds {
     pub fn clamp(&self, value: f64) -> f64 {
         value.clamp(self.lower, self.upper)
     }
+
+    /// An error naming `what` unless `lower < upper`, both finite.
+    pub fn check(&self, what: &str) -> Result<()> {
+        if self.lower.is_finite() && self.upper.is_finite() && self.lower < self.upper {
+            return Ok(());
+        }
+        Err(Error::invalid(
+            what,
+            format!("need finite lower < upper, got [{}, {}]", self.lower, self.upper),
+        ))
+    }
 }
 
 /// A generalised position and the state entry that is its time derivative.
@@ -145,12 +156,7 @@ impl SystemSpec {
             });
         }
         for (name, b) in self.input_names.iter().zip(&self.input_bounds) {
-            if !(b.lower.is_finite() && b.upper.is_finite() && b.lower < b.upper) {
-                return Err(Error::invalid(
-                    format!("bounds of input {name:?}"),
-                    format!("need finite lower < upper, got [{}, {}]", b.lower, b.upper),
-                ));
-            }
+            b.check(&format!("bounds of input {name:?}"))?;
         }
         let mut used = vec![false; n];
         for &a in &self.angles {

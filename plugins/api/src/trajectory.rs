@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::cost::Cost;
 use crate::error::Result;
 use crate::model::DynamicsModel;
+use crate::spec::SystemSpec;
 use crate::observer::Observer;
 
 /// An optimised open-loop trajectory with its local feedback law.
@@ -64,6 +65,13 @@ pub trait TrajectoryOptimizer: std::fmt::Debug + Send + Sync {
         initial: Option<&[Vec<f64>]>,
         observer: &mut dyn Observer,
     ) -> Result<Plan>;
+
+    /// Checks the optimiser's settings, and those that depend on the plant (one input
+    /// weight per input, say) against `spec`, so that a config is refused on load
+    /// rather than at the first plan. Errors name the key. Default: nothing to check.
+    fn check(&self, _spec: &SystemSpec) -> Result<()> {
+        Ok(())
+    }
 
     /// The map from raw to applied input used by this optimiser for input bounds
     /// `[lower, upper]` (identity when it does not squash).

@@ -1,6 +1,6 @@
 //! The config shared by the GP dynamics models.
 
-use ebpilco_api::{Error, Result};
+use ebpilco_api::{Error, Result, SystemSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::fit::FitMethod;
@@ -201,6 +201,13 @@ impl GpConfig {
             positive("polynomial_offset", c)?;
         }
         Ok(())
+    }
+
+    /// [`Self::check`], and that the per-feature lists (`lengthscales`,
+    /// `polynomial_linear`, …) have one entry per GP feature of `spec`.
+    pub fn check_for(&self, spec: &SystemSpec) -> Result<()> {
+        self.check()?;
+        self.initial(crate::features::FeatureMap::new(spec).dim(), &[]).map(|_| ())
     }
 
     /// The starting hyperparameters for `dim` features and targets `y`.

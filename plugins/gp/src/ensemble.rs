@@ -172,6 +172,20 @@ impl Ensemble {
             if !lml.is_finite() {
                 lml = log_marginal_likelihood(&z, &target.values, &hyper);
             }
+            if !lml.is_finite() {
+                // No hyperparameters explain the data: a model saved now would predict
+                // from its starting values as if fitted.
+                return Err(Error::Numerical {
+                    what: task,
+                    reason: format!(
+                        "the log marginal likelihood is {lml} at the fitted hyperparameters (lengthscales {:?}, signal std {}, noise std {}): the targets (std {:.3e}) cannot be fitted; check the data for extreme or repeated values",
+                        hyper.lengthscales,
+                        hyper.signal_std,
+                        hyper.noise_std,
+                        crate::config::mean_and_variance(&target.values).1.sqrt()
+                    ),
+                });
+            }
             if config.train
                 && let Some(w) = noise_fit_warning(&task, &target.values, &hyper, config.train_signal)
             {

@@ -70,6 +70,10 @@ impl DynamicsModel for FullStateGp {
         self.fitted.as_ref().map(|f| &f.spec)
     }
 
+    fn check(&self, spec: &SystemSpec) -> Result<()> {
+        self.config.check_for(spec)
+    }
+
     fn new_tape(&self, particles: usize) -> Result<Tape> {
         new_tape(fitted(&self.fitted, NAME)?, particles)
     }

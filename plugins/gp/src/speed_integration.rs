@@ -101,6 +101,11 @@ impl DynamicsModel for SpeedIntegrationGp {
         self.fitted.as_ref().map(|f| &f.spec)
     }
 
+    fn check(&self, spec: &SystemSpec) -> Result<()> {
+        pairs(spec)?;
+        self.config.check_for(spec)
+    }
+
     fn noise_sources(&self) -> Vec<usize> {
         let Some(f) = &self.fitted else { return Vec::new() };
         let mut sources: Vec<usize> = (0..f.spec.state_dim()).collect();

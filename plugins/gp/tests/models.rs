@@ -773,3 +773,37 @@ fn edited_model_files_are_refused_naming_the_key() {
         assert!(err.contains(expected), "case {i}: {err}");
     }
 }
+
+#[test]
+fn a_fit_whose_likelihood_is_not_finite_is_an_error_not_a_model() {
+    // Velocity changes of 1e160: y'Γ⁻¹y overflows at every hyperparameter L-BFGS
+    // tries, so there is no fitted model to return.
+    let mut d = data(3, 40, 0.01);
+    for (k, next) in d.next_states.iter_mut().enumerate() {
+        next[1] += if k % 2 == 0 { 1e160 } else { -1e160 };
+    }
+    let mut model = SpeedIntegrationGp::new(GpConfig::default()).unwrap();
+    let err = model.fit(&spec(), &d, &mut Silent).unwrap_err().to_string();
+    assert!(
+        err.contains("GP delta p_dot") && err.contains("log marginal likelihood is"),
+        "{err}"
+    );
+    assert!(model.spec().is_none(), "no fitted model is kept");
+}
+
+#[test]
+fn settings_are_checked_against_the_spec_before_any_data() {
+    // 3 non-angle states + (cos, sin) of the angle + 1 input = 6 GP features.
+    let spec = spec();
+    let ok = GpConfig {
+        lengthscales: Some(vec![1.0; 6]),
+        ..GpConfig::default()
+    };
+    assert!(SpeedIntegrationGp::new(ok.clone()).unwrap().check(&spec).is_ok());
+    let wrong = GpConfig {
+        lengthscales: Some(vec![1.0; 2]),
+        ..GpConfig::default()
+    };
+    let err = FullStateGp::new(wrong).unwrap().check(&spec).unwrap_err().to_string();
+    assert!(err.contains("lengthscales") && err.contains("6 GP features, 2"), "{err}");
+}

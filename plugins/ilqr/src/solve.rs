@@ -76,6 +76,11 @@ fn rows(flat: &[f64], n: usize) -> Vec<Vec<f64>> {
 
 #[typetag::serde]
 impl TrajectoryOptimizer for Ilqr {
+    fn check(&self, spec: &SystemSpec) -> Result<()> {
+        Ilqr::check(self)?;
+        self.input_weights(spec.input_dim()).map(|_| ())
+    }
+
     fn optimize(
         &self,
         model: &dyn DynamicsModel,

@@ -37,7 +37,7 @@ fn unsquash_target(u: f64, b: &Bounds) -> f64 {
 /// Initialisation as the reference: angle centres `2π(U − ½)` mapped to (cos, sin),
 /// other centres `U(−π, π)`, lengthscales 1, weights `u_max (U − ½)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(try_from = "RbfPolicyFields")]
 pub struct RbfPolicy {
     /// Number of basis functions.
     pub basis: usize,
@@ -72,6 +72,37 @@ impl Default for RbfPolicy {
             basis: 200,
             learned: None,
         }
+    }
+}
+
+/// The policy as read from a config table or a policy file, before its learned
+/// parameters are checked against their layout ([`RbfParameters::check`]): an edited
+/// `policy.json` is refused on load, not by an index panic when it acts.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RbfPolicyFields {
+    basis: usize,
+    learned: Option<RbfParameters>,
+}
+
+impl Default for RbfPolicyFields {
+    fn default() -> Self {
+        let RbfPolicy { basis, learned } = RbfPolicy::default();
+        RbfPolicyFields { basis, learned }
+    }
+}
+
+impl TryFrom<RbfPolicyFields> for RbfPolicy {
+    type Error = Error;
+
+    fn try_from(f: RbfPolicyFields) -> Result<Self> {
+        if let Some(p) = &f.learned {
+            p.check(f.basis)?;
+        }
+        Ok(RbfPolicy {
+            basis: f.basis,
+            learned: f.learned,
+        })
     }
 }
 
@@ -224,6 +255,38 @@ fn backward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mu
 impl RbfParameters {
     fn dim(&self) -> usize {
         self.raw.len() + 2 * self.angles.len()
+    }
+
+    /// The layout is consistent for `basis` basis functions: state indices below
+    /// `nx`, 1 to 16 policy inputs, one lengthscale per input, `basis × D` centres,
+    /// `nu × basis` weights, valid bounds, every number finite.
+    fn check(&self, basis: usize) -> Result<()> {
+        let (dim, nu) = (self.dim(), self.bounds.len());
+        if let Some(&i) = self.raw.iter().chain(&self.angles).find(|&&i| i >= self.nx) {
+            return Err(Error::invalid(
+                "RbfPolicy `learned`",
+                format!("state index {i} is out of range for nx = {}", self.nx),
+            ));
+        }
+        if basis == 0 || dim == 0 || dim > 16 || nu == 0 {
+            return Err(Error::invalid(
+                "RbfPolicy `learned`",
+                format!(
+                    "needs basis ≥ 1, 1 to 16 policy inputs and at least one input bound, got basis {basis}, {dim} inputs, {nu} bounds"
+                ),
+            ));
+        }
+        for (k, b) in self.bounds.iter().enumerate() {
+            b.check(&format!("RbfPolicy `learned.bounds[{k}]`"))?;
+        }
+        for (key, values, expected) in [
+            ("log_lengthscales", &self.log_lengthscales, dim),
+            ("centres", &self.centres, basis * dim),
+            ("weights", &self.weights, nu * basis),
+        ] {
+            ebpilco_api::error::check_vector(&format!("RbfPolicy `learned.{key}`"), values, expected)?;
+        }
+        Ok(())
     }
 
     fn features(&self, x: &[f64], z: &mut [f64]) {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 /// when the plan was made without squashing). Beyond the plan's horizon the last
 /// step's law is held.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "TimeVaryingLinearFields")]
 pub struct TimeVaryingLinear {
     /// Nominal states `x*_t`.
     pub states: Vec<Vec<f64>>,
@@ -23,7 +23,68 @@ pub struct TimeVaryingLinear {
     pub squash: bool,
 }
 
+/// The controller as read from a policy file, checked ([`TimeVaryingLinear::check`])
+/// before use: an edited `policy.json` is refused on load, not by a panic when it acts.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TimeVaryingLinearFields {
+    states: Vec<Vec<f64>>,
+    raw_inputs: Vec<Vec<f64>>,
+    gains: Vec<Vec<f64>>,
+    bounds: Vec<Bounds>,
+    squash: bool,
+}
+
+impl TryFrom<TimeVaryingLinearFields> for TimeVaryingLinear {
+    type Error = Error;
+
+    fn try_from(f: TimeVaryingLinearFields) -> Result<Self> {
+        let policy = TimeVaryingLinear {
+            states: f.states,
+            raw_inputs: f.raw_inputs,
+            gains: f.gains,
+            bounds: f.bounds,
+            squash: f.squash,
+        };
+        policy.check()?;
+        Ok(policy)
+    }
+}
+
 impl TimeVaryingLinear {
+    /// The lengths agree: `T ≥ 1` steps of `nx` states, `nu` raw inputs and `nu × nx`
+    /// gains, `nu` valid bounds, every number finite.
+    pub fn check(&self) -> Result<()> {
+        let steps = self.raw_inputs.len();
+        let nx = self.states.first().map_or(0, Vec::len);
+        let nu = self.bounds.len();
+        if steps == 0 || nx == 0 || nu == 0 || self.states.len() != steps || self.gains.len() != steps {
+            return Err(Error::invalid(
+                "TimeVaryingLinear",
+                format!(
+                    "needs as many states as raw inputs and gains (at least one step, one state, one input), got {} states, {} raw inputs, {} gains, {} bounds",
+                    self.states.len(),
+                    steps,
+                    self.gains.len(),
+                    nu
+                ),
+            ));
+        }
+        for (k, b) in self.bounds.iter().enumerate() {
+            b.check(&format!("TimeVaryingLinear `bounds[{k}]`"))?;
+        }
+        for t in 0..steps {
+            ebpilco_api::error::check_vector(&format!("TimeVaryingLinear `states[{t}]`"), &self.states[t], nx)?;
+            ebpilco_api::error::check_vector(
+                &format!("TimeVaryingLinear `raw_inputs[{t}]`"),
+                &self.raw_inputs[t],
+                nu,
+            )?;
+            ebpilco_api::error::check_vector(&format!("TimeVaryingLinear `gains[{t}]`"), &self.gains[t], nu * nx)?;
+        }
+        Ok(())
+    }
+
     /// The controller of `plan` for inputs within `bounds`.
     pub fn from_plan(plan: &Plan, bounds: &[Bounds], squash: bool) -> Result<Self> {
         let steps = plan.steps();
@@ -37,13 +98,15 @@ impl TimeVaryingLinear {
                 "the plan has inconsistent lengths or no steps",
             ));
         }
-        Ok(TimeVaryingLinear {
+        let policy = TimeVaryingLinear {
             states: plan.states[..steps].to_vec(),
             raw_inputs: plan.raw_inputs.clone(),
             gains: plan.gains.clone(),
             bounds: bounds.to_vec(),
             squash,
-        })
+        };
+        policy.check()?;
+        Ok(policy)
     }
 
     /// The raw input `v*_t + K_t (x − x*_t)` before squashing.

@@ -12,6 +12,11 @@ use crate::planar::{
 };
 use crate::tree::Tree;
 
+/// Largest mass (kg) or inertia entry (kg·m²) a URDF may give: beyond it, products
+/// with lengths and velocities in the simulation and the mass-matrix check lose the
+/// precision (or overflow) that a physical robot's numbers never need.
+const MAX_MAGNITUDE: f64 = 1e12;
+
 /// One rigid body of the multibody: a URDF link together with every link welded to it
 /// by fixed joints. Body 0 is the root, welded to the world.
 #[derive(Debug, Clone, PartialEq)]
@@ -319,6 +324,11 @@ impl Builder<'_> {
         if !(mass.is_finite() && mass >= 0.0) {
             return Err(err(format!("mass {mass} must be finite and non-negative")));
         }
+        if mass > MAX_MAGNITUDE {
+            return Err(err(format!(
+                "mass {mass:e} kg is above {MAX_MAGNITUDE:e} kg: the simulation cannot resolve it in double precision (check the URDF's units)"
+            )));
+        }
         let xyz = *inertial.origin.xyz;
         let rpy = *inertial.origin.rpy;
         let i = &inertial.inertia;
@@ -329,6 +339,11 @@ impl Builder<'_> {
         ];
         if !all_finite(&xyz) || !all_finite(&rpy) || !tensor.iter().all(|r| all_finite(r)) {
             return Err(err("its <inertial> has a non-finite value".into()));
+        }
+        if tensor.iter().flatten().any(|v| v.abs() > MAX_MAGNITUDE) {
+            return Err(err(format!(
+                "its <inertia> has an entry above {MAX_MAGNITUDE:e} kg·m²: the simulation cannot resolve it in double precision (check the URDF's units)"
+            )));
         }
         let inertia = inertia_about_normal(&tensor, &rpy_matrix(rpy));
         if inertia < -PLANE_TOLERANCE * (1.0 + tensor[1][1].abs()) {

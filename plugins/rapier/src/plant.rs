@@ -176,12 +176,32 @@ fn check_mass_matrix(model: &Model, m: &[Vec<f64>]) -> Result<()> {
             format!("{reason}: the mass matrix is singular in the zero configuration"),
         )
     };
+    // A joint whose inertia is positive but 12 orders of magnitude below another's
+    // is as singular in floating point as a massless one; the cause is then the
+    // scale of the URDF's numbers (units), which is what the message says.
+    let heaviest = (0..m.len()).max_by(|&a, &b| m[a][a].total_cmp(&m[b][b])).unwrap_or(0);
+    let lopsided = |j: usize| {
+        format!(
+            "moves {:.3e} (kg·m² or kg) against {:.3e} at joint '{}': inertias more than 12 orders of magnitude apart make the mass matrix numerically singular (check the units of <mass> and <inertia>)",
+            m[j][j], m[heaviest][heaviest], model.joints[heaviest].name
+        )
+    };
     if let Some(j) = (0..m.len()).find(|&j| m[j][j].is_nan() || m[j][j] <= tiny) {
+        if m[j][j] > 0.0 {
+            return Err(err(j, &lopsided(j)));
+        }
         return Err(err(
             j,
             "moves no mass or inertia (a massless link, or a point mass on the joint axis)",
         ));
     }
+    if !scale.is_finite() {
+        return Err(err(
+            heaviest,
+            &format!("moves an inertia of {scale} (kg·m² or kg): the URDF's masses or inertias are too large"),
+        ));
+    }
+
     // Cholesky: a pivot that vanishes marks a joint that, with the joints before it
     // (in tree order), can move without moving any mass.
     let n = m.len();
@@ -193,7 +213,10 @@ fn check_mass_matrix(model: &Model, m: &[Vec<f64>]) -> Result<()> {
                 if s.is_nan() || s <= tiny {
                     return Err(err(
                         i,
-                        "can move, together with the joints above it, without moving any mass",
+                        &format!(
+                            "can move, together with the joints above it, without moving any mass, or moving too little next to joint '{}' ({:.3e}) to tell apart in floating point (if the links are massive, check the units of <mass> and <inertia>)",
+                            model.joints[heaviest].name, scale
+                        ),
                     ));
                 }
                 l[i][i] = s.sqrt();

@@ -410,3 +410,23 @@ fn inverted_position_limits() {
         &["joint 'cart'", "lower is above upper", "swap them"],
     );
 }
+
+#[test]
+fn masses_beyond_double_precision_are_refused_naming_the_units() {
+    let huge = edited(r#"<mass value="0.5"/>"#, r#"<mass value="1e300"/>"#);
+    rejected(&huge, &["link 'cart'", "mass 1e300 kg is above 1e12 kg", "units"]);
+    let huge = edited(r#"ixx="0.001""#, r#"ixx="1e200""#);
+    rejected(&huge, &["link 'cart'", "<inertia>", "above 1e12", "units"]);
+    // A pole 2·10¹² times the cart's mass: the pole joint's pivot in the mass matrix
+    // is lost in rounding, and the message says the scale may be why.
+    let lopsided = CARTPOLE_URDF.replacen(r#"<mass value="0.5"/>"#, "", 1).replacen(
+        r#"<mass value="0.5"/>"#,
+        r#"<mass value="1e12"/>"#,
+        1,
+    );
+    let lopsided = lopsided.replacen("<inertial>", r#"<inertial><mass value="0.5"/>"#, 1);
+    rejected(
+        &lopsided,
+        &["joint 'pole'", "too little next to joint 'cart'", "units of <mass> and <inertia>"],
+    );
+}
