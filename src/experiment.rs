@@ -124,6 +124,20 @@ impl ExperimentConfig {
                 ),
             ));
         }
+        let mut trials_before = 0;
+        for (i, stage) in self.stages.iter().enumerate() {
+            let learned = self.model.as_ref().is_some_and(|m| m.learns_from_data());
+            if stage.learns_from_earlier_trials() && learned && trials_before == 0 {
+                return Err(ebpilco_api::Error::invalid(
+                    format!("[[stages]] #{}", i + 1),
+                    format!(
+                        "{} fits the [model] on the trials before it, but no stage before it runs a trial; start with a RandomExploration stage",
+                        ebpilco_api::registry::type_name_of(stage.as_ref())
+                    ),
+                ));
+            }
+            trials_before += stage.trials();
+        }
         let with_trials: Vec<usize> = (0..self.stages.len())
             .filter(|&i| self.stages[i].trials() > 0)
             .collect();

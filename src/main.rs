@@ -663,8 +663,12 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
     let ModelTable { plant, mut model } = ModelTable::load(config)?;
     let spec = plant.spec();
     let transitions = model_io::read_transitions(data, &spec)?;
-    let mut seen = ebpilco::api::observer::Recorder::default();
-    let report = model.fit(&spec, &transitions, &mut seen).with_context(|| {
+    // A long exact fit shows its L-BFGS iterations on a terminal; its warnings (a fit
+    // that may take minutes) print before the work, not after it.
+    let mut progress = ProgressLine::new();
+    let fitted = model.fit(&spec, &transitions, &mut progress);
+    progress.finish();
+    let report = fitted.with_context(|| {
         format!(
             "fitting the [model] of {} on {}",
             config.display(),
@@ -689,9 +693,6 @@ fn model_fit(config: &Path, data: &Path, out: &Path) -> Result<()> {
             .map(|(k, v)| format!("{k} = {v:.6}"))
             .collect();
         println!("    {}", hyper.join(", "));
-    }
-    for w in &seen.warnings {
-        eprintln!("warning: {w}");
     }
     println!("model written to {}", out.display());
     Ok(())

@@ -76,6 +76,10 @@ fn check_names_the_one_broken_key() {
             "model.lengthscales=[1.0,1.0]",
             "[model]: lengthscales: the model has 7 GP features, 2 lengthscales were given",
         ),
+        (
+            "model.lengthscales=[nan,1.0,1.0,1.0,1.0,1.0,1.0]",
+            "`lengthscales`: expected f64, got a NaN, an infinity or null (numbers here must be finite)",
+        ),
     ] {
         let err = stderr(&ebpilco(&[
             "check",
@@ -109,6 +113,25 @@ fn a_truncated_resume_state_names_its_file() {
     let err = stderr(&run(&["--resume"]));
     assert!(
         err.contains("trial_001/state.json") && err.contains("trial 2's resume state is unreadable"),
+        "{err}"
+    );
+}
+
+#[test]
+fn check_refuses_a_learning_stage_with_no_trial_before_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/pendubot/base.toml");
+    let config = write(
+        dir.path(),
+        "first.toml",
+        &format!(
+            "extends = {:?}\n[[stages]]\ntype = \"IlqrExploration\"\ntrials = 2\n",
+            base.display().to_string()
+        ),
+    );
+    let err = stderr(&ebpilco(&["check", config.to_str().unwrap()]));
+    assert!(
+        err.contains("[[stages]] #1: IlqrExploration fits the [model] on the trials before it, but no stage before it runs a trial"),
         "{err}"
     );
 }

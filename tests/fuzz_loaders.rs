@@ -30,22 +30,89 @@ use proptest::test_runner::{Config, TestCaseError, TestRunner};
 /// Tokens a mutation inserts: numbers at the edges of what a setting accepts,
 /// delimiters of the formats, and names the files use.
 const TOKENS: &[&str] = &[
-    "0", "-1", "1", "2", "1e12", "1e308", "-1e308", "1e-320", "nan", "inf", "-inf", "NaN", "0.0", "-0.0", "3",
-    "100000", "18446744073709551615", "[", "]", "{", "}", "\"", "'", "=", ",", ".", ":", "\n", " ", "#", "<", ">",
-    "/>", "</", "[[stages]]", "[plant]", "null", "true", "false", "type", "\"type\"", "[]", "{}", "\u{feff}",
-    "\u{0}", "é", "trials", "horizon", "particles", "-", "e", "x0_var", "window",
+    "0",
+    "-1",
+    "1",
+    "2",
+    "1e12",
+    "1e308",
+    "-1e308",
+    "1e-320",
+    "nan",
+    "inf",
+    "-inf",
+    "NaN",
+    "0.0",
+    "-0.0",
+    "3",
+    "100000",
+    "18446744073709551615",
+    "[",
+    "]",
+    "{",
+    "}",
+    "\"",
+    "'",
+    "=",
+    ",",
+    ".",
+    ":",
+    "\n",
+    " ",
+    "#",
+    "<",
+    ">",
+    "/>",
+    "</",
+    "[[stages]]",
+    "[plant]",
+    "null",
+    "true",
+    "false",
+    "type",
+    "\"type\"",
+    "[]",
+    "{}",
+    "\u{feff}",
+    "\u{0}",
+    "é",
+    "trials",
+    "horizon",
+    "particles",
+    "-",
+    "e",
+    "x0_var",
+    "window",
 ];
 
 /// One edit of a file's bytes at a position (taken modulo the length).
 #[derive(Debug, Clone)]
 enum Mutation {
-    Delete { at: usize, len: usize },
-    Insert { at: usize, token: usize },
-    Replace { at: usize, len: usize, token: usize },
+    Delete {
+        at: usize,
+        len: usize,
+    },
+    Insert {
+        at: usize,
+        token: usize,
+    },
+    Replace {
+        at: usize,
+        len: usize,
+        token: usize,
+    },
     /// Replaces the next number at or after `at` by a token.
-    Number { at: usize, token: usize },
-    DuplicateLine { at: usize },
-    Byte { at: usize, value: u8 },
+    Number {
+        at: usize,
+        token: usize,
+    },
+    DuplicateLine {
+        at: usize,
+    },
+    Byte {
+        at: usize,
+        value: u8,
+    },
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
@@ -53,7 +120,11 @@ fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
         (any::<usize>(), 1usize..40).prop_map(|(at, len)| Mutation::Delete { at, len }),
         (any::<usize>(), t.clone()).prop_map(|(at, token)| Mutation::Insert { at, token }),
-        (any::<usize>(), 1usize..12, t.clone()).prop_map(|(at, len, token)| Mutation::Replace { at, len, token }),
+        (any::<usize>(), 1usize..12, t.clone()).prop_map(|(at, len, token)| Mutation::Replace {
+            at,
+            len,
+            token
+        }),
         (any::<usize>(), t.clone()).prop_map(|(at, token)| Mutation::Number { at, token }),
         (any::<usize>(), t).prop_map(|(at, token)| Mutation::Number { at, token }),
         any::<usize>().prop_map(|at| Mutation::DuplicateLine { at }),
@@ -87,13 +158,19 @@ fn apply(bytes: &mut Vec<u8>, m: &Mutation) {
                 return;
             };
             let numeric = |c: &u8| c.is_ascii_digit() || matches!(c, b'.' | b'e' | b'E' | b'-' | b'+');
-            let end = bytes[start..].iter().position(|c| !numeric(c)).map_or(bytes.len(), |p| p + start);
+            let end = bytes[start..]
+                .iter()
+                .position(|c| !numeric(c))
+                .map_or(bytes.len(), |p| p + start);
             bytes.splice(start..end, TOKENS[token].bytes());
         }
         Mutation::DuplicateLine { at } => {
             let (a, _) = clamp(at, 0, bytes);
             let start = bytes[..a].iter().rposition(|&c| c == b'\n').map_or(0, |p| p + 1);
-            let end = bytes[a..].iter().position(|&c| c == b'\n').map_or(bytes.len(), |p| p + a + 1);
+            let end = bytes[a..]
+                .iter()
+                .position(|&c| c == b'\n')
+                .map_or(bytes.len(), |p| p + a + 1);
             let line = bytes[start..end].to_vec();
             bytes.splice(end..end, line);
         }
@@ -186,7 +263,13 @@ fn read(path: &Path) -> String {
 /// The shipped configs, as (folder inside `models/`, text).
 fn shipped_configs() -> Vec<(PathBuf, String)> {
     let mut out = Vec::new();
-    for dir in ["cartpole", "cartpole/variants", "pendubot", "pendubot/variants", "double_cartpole"] {
+    for dir in [
+        "cartpole",
+        "cartpole/variants",
+        "pendubot",
+        "pendubot/variants",
+        "double_cartpole",
+    ] {
         for entry in std::fs::read_dir(root().join("models").join(dir)).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_some_and(|e| e == "toml") {
@@ -205,14 +288,19 @@ fn config_loader_never_panics() {
     let tmp = tempfile::tempdir().unwrap();
     copy_dir(&root().join("models"), &tmp.path().join("models"));
     let configs = shipped_configs();
-    let folders: Vec<PathBuf> = configs.iter().map(|(d, _)| tmp.path().join("models").join(d)).collect();
+    let folders: Vec<PathBuf> = configs
+        .iter()
+        .map(|(d, _)| tmp.path().join("models").join(d))
+        .collect();
     let texts: Vec<String> = configs.into_iter().map(|(_, t)| t).collect();
     // Each input sits in the folder of the valid file it was made from.
     fuzz("config", texts, |which, text| {
         let path = folders[which].join("fuzz-case.toml");
         std::fs::write(&path, text).unwrap();
         let experiment = ExperimentConfig::load(&path).map(|c| c.to_toml()).is_ok();
-        let plant = PlantTable::load(&path).map(|mut p| step_a_little(p.as_mut())).is_ok();
+        let plant = PlantTable::load(&path)
+            .map(|mut p| step_a_little(p.as_mut()))
+            .is_ok();
         experiment || plant
     });
 }
@@ -327,7 +415,8 @@ fn policy_file_loader_never_panics() {
     let (spec, _) = cartpole_data();
     let mut rbf: Box<dyn Policy> = serde_json::from_str(r#"{"type":"RbfPolicy","basis":5}"#).unwrap();
     use rand::SeedableRng;
-    rbf.initialize(&spec, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1)).unwrap();
+    rbf.initialize(&spec, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
     let tvl = r#"{"type":"TimeVaryingLinear","states":[[0,0,0,0],[0.1,0,0.2,0]],"raw_inputs":[[1.0],[2.0]],
         "gains":[[0.5,0.1,-3,0.2],[0.4,0.1,-2,0.1]],"bounds":[{"lower":-10,"upper":10}],"squash":true}"#;
     let valid = vec![serde_json::to_string_pretty(&rbf).unwrap(), tvl.to_string()];

@@ -86,6 +86,10 @@ impl Stage for IlqrExploration {
         self.trials
     }
 
+    fn learns_from_earlier_trials(&self) -> bool {
+        true
+    }
+
     fn ends_on_success(&self) -> bool {
         self.until_success
     }

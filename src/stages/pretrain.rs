@@ -122,6 +122,10 @@ impl Stage for PretrainPolicy {
         0
     }
 
+    fn learns_from_earlier_trials(&self) -> bool {
+        true
+    }
+
     fn check(&self, tables: Tables) -> Result<()> {
         tables.require(
             "PretrainPolicy",

@@ -146,6 +146,13 @@ pub trait DynamicsModel: std::fmt::Debug + Send + Sync {
     /// The spec the model was fitted for; `None` before the first fit.
     fn spec(&self) -> Option<&SystemSpec>;
 
+    /// Whether the model is learned from transitions (a GP) rather than known (an
+    /// exact model of the plant, which `fit` leaves as it is): a stage that fits a
+    /// learned model needs a trial before it. True by default.
+    fn learns_from_data(&self) -> bool {
+        true
+    }
+
     /// Checks the model's settings against the plant's `spec` before any data is
     /// seen (one lengthscale per feature, say), so that a config is refused on load
     /// rather than at the first fit. Errors name the key. Default: nothing to check.

@@ -164,6 +164,13 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
         false
     }
 
+    /// Whether the stage learns from the trials before it (it fits the `[model]` on
+    /// them), so that, with a model learned from data, some stage before it must run
+    /// a trial: the config is refused otherwise. False by default.
+    fn learns_from_earlier_trials(&self) -> bool {
+        false
+    }
+
     /// The work of a stage without trials, with the context of the trial that follows
     /// it (whose `rollout`, `steps` and `plant` describe the task; the stage must not
     /// interact with the plant). A no-op by default.

@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use crate::cost::Cost;
 use crate::error::Result;
 use crate::model::DynamicsModel;
-use crate::spec::SystemSpec;
 use crate::observer::Observer;
+use crate::spec::SystemSpec;
 
 /// An optimised open-loop trajectory with its local feedback law.
 ///

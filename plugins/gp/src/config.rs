@@ -207,7 +207,8 @@ impl GpConfig {
     /// `polynomial_linear`, …) have one entry per GP feature of `spec`.
     pub fn check_for(&self, spec: &SystemSpec) -> Result<()> {
         self.check()?;
-        self.initial(crate::features::FeatureMap::new(spec).dim(), &[]).map(|_| ())
+        self.initial(crate::features::FeatureMap::new(spec).dim(), &[])
+            .map(|_| ())
     }
 
     /// The starting hyperparameters for `dim` features and targets `y`.

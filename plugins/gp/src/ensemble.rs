@@ -505,8 +505,8 @@ pub fn deserialize_model<'de, D: Deserializer<'de>>(
     use serde::de::Error as _;
     let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
     let fitted = map.remove("fitted");
-    let config: GpConfig =
-        serde_json::from_value(serde_json::Value::Object(map)).map_err(D::Error::custom)?;
+    let config: GpConfig = serde_json::from_value(serde_json::Value::Object(map))
+        .map_err(|e| D::Error::custom(non_finite_hint(e)))?;
     config.check().map_err(D::Error::custom)?;
     let fitted = match fitted {
         Some(v) => {
@@ -520,6 +520,18 @@ pub fn deserialize_model<'de, D: Deserializer<'de>>(
         None => None,
     };
     Ok((config, fitted))
+}
+
+/// The settings pass through a JSON value, which has no NaN or infinity: a config's
+/// `nan` or `inf` arrives as `null`. Says so instead of serde's "invalid type: null".
+fn non_finite_hint(e: serde_json::Error) -> String {
+    let text = e.to_string();
+    match text.strip_prefix("invalid type: null, expected ") {
+        Some(expected) => {
+            format!("expected {expected}, got a NaN, an infinity or null (numbers here must be finite)")
+        }
+        None => text,
+    }
 }
 
 /// Points above which an exact fit warns that it may take minutes (each likelihood

@@ -804,6 +804,13 @@ fn settings_are_checked_against_the_spec_before_any_data() {
         lengthscales: Some(vec![1.0; 2]),
         ..GpConfig::default()
     };
-    let err = FullStateGp::new(wrong).unwrap().check(&spec).unwrap_err().to_string();
-    assert!(err.contains("lengthscales") && err.contains("6 GP features, 2"), "{err}");
+    let err = FullStateGp::new(wrong)
+        .unwrap()
+        .check(&spec)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("lengthscales") && err.contains("6 GP features, 2"),
+        "{err}"
+    );
 }

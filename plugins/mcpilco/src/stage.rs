@@ -40,6 +40,10 @@ impl Stage for McPilcoTrials {
         self.trials
     }
 
+    fn learns_from_earlier_trials(&self) -> bool {
+        true
+    }
+
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         self.cost
             .bind(spec)

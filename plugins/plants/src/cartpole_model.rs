@@ -30,6 +30,10 @@ impl CartPoleOde {
 
 #[typetag::serde]
 impl DynamicsModel for CartPoleOde {
+    fn learns_from_data(&self) -> bool {
+        false
+    }
+
     /// Nothing to learn; checks that the data fit the cart-pole's shape.
     fn fit(
         &mut self,

@@ -138,6 +138,10 @@ impl PlantModel {
 
 #[typetag::serde]
 impl DynamicsModel for PlantModel {
+    fn learns_from_data(&self) -> bool {
+        false
+    }
+
     /// Nothing to learn; checks that the data fit the plant's shape.
     fn fit(
         &mut self,

@@ -74,13 +74,21 @@ impl TimeVaryingLinear {
             b.check(&format!("TimeVaryingLinear `bounds[{k}]`"))?;
         }
         for t in 0..steps {
-            ebpilco_api::error::check_vector(&format!("TimeVaryingLinear `states[{t}]`"), &self.states[t], nx)?;
+            ebpilco_api::error::check_vector(
+                &format!("TimeVaryingLinear `states[{t}]`"),
+                &self.states[t],
+                nx,
+            )?;
             ebpilco_api::error::check_vector(
                 &format!("TimeVaryingLinear `raw_inputs[{t}]`"),
                 &self.raw_inputs[t],
                 nu,
             )?;
-            ebpilco_api::error::check_vector(&format!("TimeVaryingLinear `gains[{t}]`"), &self.gains[t], nu * nx)?;
+            ebpilco_api::error::check_vector(
+                &format!("TimeVaryingLinear `gains[{t}]`"),
+                &self.gains[t],
+                nu * nx,
+            )?;
         }
         Ok(())
     }

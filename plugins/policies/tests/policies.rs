@@ -127,22 +127,34 @@ fn policy_files_are_checked_on_load() {
         basis: 3,
         learned: None,
     };
-    rbf.initialize(&cartpole(), &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+    rbf.initialize(&cartpole(), &mut ChaCha8Rng::seed_from_u64(1))
+        .unwrap();
     let good = serde_json::to_value(&rbf as &dyn Policy).unwrap();
     assert!(serde_json::from_value::<Box<dyn Policy>>(good.clone()).is_ok());
     let broken = |edit: &dyn Fn(&mut serde_json::Value)| {
         let mut v = good.clone();
         edit(&mut v);
-        serde_json::from_value::<Box<dyn Policy>>(v).unwrap_err().to_string()
+        serde_json::from_value::<Box<dyn Policy>>(v)
+            .unwrap_err()
+            .to_string()
     };
     let err = broken(&|v| v["learned"]["centres"].as_array_mut().unwrap().truncate(14));
-    assert!(err.contains("RbfPolicy `learned.centres`") && err.contains("15"), "{err}");
+    assert!(
+        err.contains("RbfPolicy `learned.centres`") && err.contains("15"),
+        "{err}"
+    );
     let err = broken(&|v| v["basis"] = 4.into());
-    assert!(err.contains("`learned.centres`"), "basis and centres disagree: {err}");
+    assert!(
+        err.contains("`learned.centres`"),
+        "basis and centres disagree: {err}"
+    );
     let err = broken(&|v| v["learned"]["raw"][0] = 7.into());
     assert!(err.contains("state index 7 is out of range for nx = 4"), "{err}");
     let err = broken(&|v| v["learned"]["bounds"][0]["lower"] = 20.0.into());
-    assert!(err.contains("learned.bounds[0]") && err.contains("lower < upper"), "{err}");
+    assert!(
+        err.contains("learned.bounds[0]") && err.contains("lower < upper"),
+        "{err}"
+    );
 
     let tvl = TimeVaryingLinear {
         states: vec![vec![0.0; 4]; 2],
@@ -155,10 +167,14 @@ fn policy_files_are_checked_on_load() {
     assert!(serde_json::from_value::<Box<dyn Policy>>(good.clone()).is_ok());
     let mut v = good.clone();
     v["gains"][1].as_array_mut().unwrap().pop();
-    let err = serde_json::from_value::<Box<dyn Policy>>(v).unwrap_err().to_string();
+    let err = serde_json::from_value::<Box<dyn Policy>>(v)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("TimeVaryingLinear `gains[1]`"), "{err}");
     let mut v = good;
     v["raw_inputs"] = serde_json::json!([]);
-    let err = serde_json::from_value::<Box<dyn Policy>>(v).unwrap_err().to_string();
+    let err = serde_json::from_value::<Box<dyn Policy>>(v)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("at least one step"), "{err}");
 }

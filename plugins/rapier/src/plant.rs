@@ -179,7 +179,9 @@ fn check_mass_matrix(model: &Model, m: &[Vec<f64>]) -> Result<()> {
     // A joint whose inertia is positive but 12 orders of magnitude below another's
     // is as singular in floating point as a massless one; the cause is then the
     // scale of the URDF's numbers (units), which is what the message says.
-    let heaviest = (0..m.len()).max_by(|&a, &b| m[a][a].total_cmp(&m[b][b])).unwrap_or(0);
+    let heaviest = (0..m.len())
+        .max_by(|&a, &b| m[a][a].total_cmp(&m[b][b]))
+        .unwrap_or(0);
     let lopsided = |j: usize| {
         format!(
             "moves {:.3e} (kg·m² or kg) against {:.3e} at joint '{}': inertias more than 12 orders of magnitude apart make the mass matrix numerically singular (check the units of <mass> and <inertia>)",
@@ -198,7 +200,9 @@ fn check_mass_matrix(model: &Model, m: &[Vec<f64>]) -> Result<()> {
     if !scale.is_finite() {
         return Err(err(
             heaviest,
-            &format!("moves an inertia of {scale} (kg·m² or kg): the URDF's masses or inertias are too large"),
+            &format!(
+                "moves an inertia of {scale} (kg·m² or kg): the URDF's masses or inertias are too large"
+            ),
         ));
     }
 

@@ -427,6 +427,10 @@ fn masses_beyond_double_precision_are_refused_naming_the_units() {
     let lopsided = lopsided.replacen("<inertial>", r#"<inertial><mass value="0.5"/>"#, 1);
     rejected(
         &lopsided,
-        &["joint 'pole'", "too little next to joint 'cart'", "units of <mass> and <inertia>"],
+        &[
+            "joint 'pole'",
+            "too little next to joint 'cart'",
+            "units of <mass> and <inertia>",
+        ],
     );
 }
