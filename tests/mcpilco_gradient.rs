@@ -36,10 +36,12 @@ fn gradient_error(
     steps: usize,
     dropout: f64,
     measurement_std: f64,
+    model_noise: bool,
     label: &str,
 ) -> f64 {
     let mut rollout = ParticleRollout::new(model, policy, 5, steps).unwrap();
     rollout.set_measurement_std(measurement_std);
+    rollout.set_model_noise(model, model_noise).unwrap();
     let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
         let mut rng = ChaCha8Rng::seed_from_u64(17);
         rollout
@@ -85,8 +87,15 @@ fn particle_gradient_matches_finite_differences() {
     model.fit(&spec, &data, &mut Silent).unwrap();
     let policy = policy(&spec);
     let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
-    for (dropout, noise) in [(0.0, 0.0), (0.25, 0.0), (0.0, 0.05), (0.25, 0.05)] {
-        let label = format!("dropout {dropout}, measurement noise {noise}");
+    for (dropout, noise, model_noise) in [
+        (0.0, 0.0, false),
+        (0.25, 0.0, false),
+        (0.0, 0.05, false),
+        (0.25, 0.05, false),
+        (0.0, 0.0, true),
+        (0.25, 0.05, true),
+    ] {
+        let label = format!("dropout {dropout}, measurement noise {noise}, model noise {model_noise}");
         let e = gradient_error(
             &model,
             &policy,
@@ -95,6 +104,7 @@ fn particle_gradient_matches_finite_differences() {
             8,
             dropout,
             noise,
+            model_noise,
             &label,
         );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");
@@ -127,6 +137,7 @@ fn pendubot_particle_gradient_matches_finite_differences() {
             steps,
             0.0,
             0.0,
+            false,
             &label,
         );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");

@@ -146,6 +146,18 @@ pub trait DynamicsModel: std::fmt::Debug + Send + Sync {
     /// The spec the model was fitted for; `None` before the first fit.
     fn spec(&self) -> Option<&SystemSpec>;
 
+    /// Per state entry, the variance of the observation noise the model was fitted
+    /// with (for a GP, `σ_n²` of the output behind the entry, scaled as the entry
+    /// depends on it). Added to [`DynamicsModel::predict`]'s latent variance, it gives a
+    /// draw from the predictive distribution of a *measured* next state. Zeros by
+    /// default (an exact model), and an error before the first fit.
+    fn noise_variance(&self) -> Result<Vec<f64>> {
+        match self.spec() {
+            Some(spec) => Ok(vec![0.0; spec.state_dim()]),
+            None => Err(not_fitted("noise_variance")),
+        }
+    }
+
     /// Whether the model is learned from transitions (a GP) rather than known (an
     /// exact model of the plant, which `fit` leaves as it is): a stage that fits a
     /// learned model needs a trial before it. True by default.

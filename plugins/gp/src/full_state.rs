@@ -70,6 +70,15 @@ impl DynamicsModel for FullStateGp {
         self.fitted.as_ref().map(|f| &f.spec)
     }
 
+    fn noise_variance(&self) -> Result<Vec<f64>> {
+        let ens = fitted(&self.fitted, NAME)?;
+        Ok(ens
+            .outputs
+            .iter()
+            .map(|o| o.posterior.hyper.noise_std.powi(2))
+            .collect())
+    }
+
     fn check(&self, spec: &SystemSpec) -> Result<()> {
         self.config.check_for(spec)
     }

@@ -101,6 +101,19 @@ impl DynamicsModel for SpeedIntegrationGp {
         self.fitted.as_ref().map(|f| &f.spec)
     }
 
+    fn noise_variance(&self) -> Result<Vec<f64>> {
+        // As `predict`'s variance: σ_n² on the velocity, (T_s/2)² σ_n² on its position.
+        let ens = fitted(&self.fitted, NAME)?;
+        let dt = ens.spec.dt;
+        let mut n = vec![0.0; ens.spec.state_dim()];
+        for (o, pv) in ens.outputs.iter().zip(&ens.spec.position_velocity) {
+            let s2 = o.posterior.hyper.noise_std.powi(2);
+            n[pv.velocity] = s2;
+            n[pv.position] = 0.25 * dt * dt * s2;
+        }
+        Ok(n)
+    }
+
     fn check(&self, spec: &SystemSpec) -> Result<()> {
         pairs(spec)?;
         self.config.check_for(spec)

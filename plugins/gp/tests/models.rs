@@ -814,3 +814,23 @@ fn settings_are_checked_against_the_spec_before_any_data() {
         "{err}"
     );
 }
+
+#[test]
+fn noise_variance_is_the_fitted_noise_as_predict_scales_it() {
+    let d = data(4, 40, 0.01);
+    let mut model = SpeedIntegrationGp::new(GpConfig::default()).unwrap();
+    assert!(model.noise_variance().is_err(), "not fitted yet");
+    model.fit(&spec(), &d, &mut Silent).unwrap();
+    let n = model.noise_variance().unwrap();
+    let ens = model.ensemble().unwrap();
+    let (s_p, s_q) = (
+        ens.outputs[0].posterior.hyper.noise_std.powi(2),
+        ens.outputs[1].posterior.hyper.noise_std.powi(2),
+    );
+    // Velocities carry σ_n², positions (T_s/2)² σ_n², as predict's latent variance.
+    let dt2 = 0.25 * 0.05 * 0.05;
+    let expected = [dt2 * s_p, s_p, dt2 * s_q, s_q];
+    for (a, b) in n.iter().zip(expected) {
+        assert!((a - b).abs() <= 1e-15 * b.abs(), "{n:?} vs {expected:?}");
+    }
+}

@@ -77,6 +77,13 @@ pub struct McPilco {
     /// to the `[rollout] noise_std` to optimise for the noisy loop the policy will run in.
     #[serde(skip_serializing_if = "is_zero")]
     pub measurement_noise: f64,
+    /// Draw each particle's next state from the GP's predictive distribution of a
+    /// measured state, the latent variance plus the fitted noise variance `σ_n²` (as
+    /// PILCO's predictions), instead of the latent variance alone (false, default: the
+    /// MC-PILCO reference). The particles then spread as the data the model was fitted
+    /// on, which asks the policy for feedback that holds up under that spread.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub model_noise: bool,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -102,6 +109,7 @@ impl Default for McPilco {
             revert_ratio: 0.0,
             backtrack_ratio: 0.0,
             measurement_noise: 0.0,
+            model_noise: false,
         }
     }
 }
@@ -264,6 +272,7 @@ impl McPilco {
         let budget = if first { self.first_steps } else { self.steps };
         let mut rollout = ParallelStep::new(model, &*policy, self.particles, horizon_steps, self.blocks)?;
         rollout.set_measurement_std(self.measurement_noise);
+        rollout.set_model_noise(model, self.model_noise)?;
         let mut report = OptimizationReport::default();
         let mut theta = policy.parameters();
         let mut grad = vec![0.0; theta.len()];

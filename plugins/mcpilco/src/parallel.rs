@@ -39,6 +39,15 @@ impl ParallelStep {
         Ok(ParallelStep { blocks })
     }
 
+    /// The model's noise in each step's draw, in every block (see
+    /// [`ParticleRollout::set_model_noise`]).
+    pub fn set_model_noise(&mut self, model: &dyn DynamicsModel, on: bool) -> Result<()> {
+        for (rollout, _, _) in &mut self.blocks {
+            rollout.set_model_noise(model, on)?;
+        }
+        Ok(())
+    }
+
     /// Measurement noise on what the policy sees, in every block (see
     /// [`ParticleRollout::set_measurement_std`]).
     pub fn set_measurement_std(&mut self, std: f64) {

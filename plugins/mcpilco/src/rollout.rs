@@ -26,6 +26,9 @@ pub struct ParticleRollout {
     measurement_std: f64,
     /// What the policy saw per step, `M × nx` each (empty without measurement noise).
     measured: Vec<Vec<f64>>,
+    /// Per state entry, variance added to the model's latent variance of each step's
+    /// draw (zeros: the latent distribution, as the reference).
+    added_var: Vec<f64>,
     std: Vec<Vec<f64>>,
     costs: Vec<Vec<f64>>,
     mean: Vec<f64>,
@@ -80,6 +83,7 @@ impl ParticleRollout {
             inputs: vec![vec![0.0; m * nu]; steps],
             eps: vec![vec![0.0; m * nx]; steps],
             measurement_std: 0.0,
+            added_var: vec![0.0; nx],
             measured: Vec::new(),
             std: vec![vec![0.0; m * nx]; steps],
             costs: vec![vec![0.0; m]; steps],
@@ -96,6 +100,18 @@ impl ParticleRollout {
             d_u: vec![0.0; m * nu],
             weights: vec![1.0 / m as f64; m],
         })
+    }
+
+    /// Makes each step's draw come from the model's predictive distribution of a
+    /// measured state, latent variance plus [`DynamicsModel::noise_variance`], instead of
+    /// the latent distribution alone (`false`, the reference).
+    pub fn set_model_noise(&mut self, model: &dyn DynamicsModel, on: bool) -> Result<()> {
+        self.added_var = if on {
+            model.noise_variance()?
+        } else {
+            vec![0.0; self.nx]
+        };
+        ebpilco_api::error::check_vector("noise variance", &self.added_var, self.nx)
     }
 
     /// Makes the policy see each particle's state plus `N(0, std²)` measurement noise
@@ -180,7 +196,8 @@ impl ParticleRollout {
             for p in 0..m {
                 for i in 0..nx {
                     let k = p * nx + i;
-                    let v = self.var[k];
+                    // ∂std/∂var = 1/(2 std) whatever is added: the backward pass is unchanged.
+                    let v = self.var[k] + self.added_var[i];
                     std[k] = if v > VAR_FLOOR { v.sqrt() } else { 0.0 };
                     next[k] = self.mean[k] + std[k] * eps[p * nx + self.sources[i]];
                 }
