@@ -44,6 +44,11 @@ pub struct ApplyReport {
     pub costs: Vec<f64>,
     /// Whether each episode met the success criterion.
     pub successes: Vec<bool>,
+    /// The success conditions' short names ([`crate::success::SuccessCriterion::labels`]).
+    pub conditions: Vec<String>,
+    /// Per episode and condition, the largest deviation in the success window as a
+    /// fraction of the tolerance (below 1: the condition held).
+    pub worst: Vec<Vec<f64>>,
     /// Fraction of successful episodes.
     pub success_rate: f64,
     /// Median of `costs` (linear interpolation).
@@ -146,6 +151,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     .run(plant.as_mut(), policy.as_ref(), opts.episodes)?;
     let costs: Vec<f64> = episodes.iter().map(|e| e.cost).collect();
     let successes: Vec<bool> = episodes.iter().map(|e| e.success).collect();
+    let worst: Vec<Vec<f64>> = episodes.iter().map(|e| e.worst.clone()).collect();
     Ok(ApplyReport {
         run: dir.display().to_string(),
         trial,
@@ -155,6 +161,8 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
         median_cost: percentile(&costs, 50.0).unwrap_or(f64::NAN),
         costs,
         successes,
+        conditions: cfg.success.labels(),
+        worst,
         recorded_cost: recorded.cost,
     })
 }

@@ -10,12 +10,15 @@ use crate::runner::trial_rng;
 use crate::success::SuccessCriterion;
 
 /// What one episode gave.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Episode {
     /// The summed report cost (NaN without one).
     pub cost: f64,
     /// Whether the plant's true states met the success criterion.
     pub success: bool,
+    /// Per success condition, its largest deviation in the window as a fraction of
+    /// its tolerance (see [`SuccessCriterion::worst_in_window`]).
+    pub worst: Vec<f64>,
 }
 
 /// How episodes are run and scored.
@@ -61,6 +64,7 @@ impl Episodes<'_> {
                 Ok(Episode {
                     cost: self.report_cost.map_or(f64::NAN, |c| rollout.cost_sum(c)),
                     success: self.success.evaluate(&rollout.true_states, spec.dt),
+                    worst: self.success.worst_in_window(&rollout.true_states, spec.dt),
                 })
             })
             .collect()

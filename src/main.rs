@@ -541,10 +541,28 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
         r.costs.len(),
         r.seed
     );
-    println!("{:>7} {:>12} {:>8}", "episode", "cost", "success");
-    for (i, (c, s)) in r.costs.iter().zip(&r.successes).enumerate() {
-        println!("{i:>7} {c:>12.4} {:>8}", if *s { "yes" } else { "no" });
+    // One column per success condition: its worst deviation in the window over its
+    // tolerance, so a failed episode shows which condition failed and by how much.
+    println!(
+        "{:>7} {:>12} {:>8} {}",
+        "episode",
+        "cost",
+        "success",
+        r.conditions
+            .iter()
+            .map(|c| format!("{c:>16}"))
+            .collect::<String>()
+    );
+    for (i, ((c, s), w)) in r.costs.iter().zip(&r.successes).zip(&r.worst).enumerate() {
+        println!(
+            "{i:>7} {c:>12.4} {:>8} {}",
+            if *s { "yes" } else { "no" },
+            w.iter().map(|v| format!("{v:>16.2}")).collect::<String>()
+        );
     }
+    println!(
+        "(condition columns: the largest deviation in the success window, as a multiple of the tolerance)"
+    );
     println!(
         "success rate {}/{} = {:.2}, median cost {:.4} (the run recorded {:.4} for trial {})",
         r.successes.iter().filter(|&&s| s).count(),

@@ -236,6 +236,38 @@ impl SuccessCondition {
 }
 
 impl Bound {
+    /// The deviation from the target and the tolerance, in the condition's unit (rad
+    /// for angles, m for points): the condition holds when the first is below the
+    /// second.
+    fn deviation(&self, x: &[f64]) -> (f64, f64) {
+        match self {
+            Bound::State {
+                index,
+                angle,
+                target,
+                tolerance,
+            } => {
+                let d = x[*index] - target;
+                ((if *angle { wrap(d) } else { d }).abs(), *tolerance)
+            }
+            Bound::LinkAngle {
+                chain,
+                link,
+                target,
+                tolerance,
+            } => (wrap(chain.link_angle(*link, x) - target).abs(), *tolerance),
+            Bound::Point {
+                chain,
+                link,
+                goal,
+                tolerance,
+            } => {
+                let p = chain.link_position(*link, x);
+                ((p[0] - goal[0]).hypot(p[1] - goal[1]), *tolerance)
+            }
+        }
+    }
+
     fn holds(&self, x: &[f64]) -> bool {
         match self {
             Bound::State {
@@ -307,10 +339,49 @@ impl SuccessCriterion {
         let Some(bound) = &self.bound else {
             return false;
         };
-        let n = ((self.window / dt).round() as usize + 1).min(states.len());
-        states[states.len() - n..]
+        states[self.window_start(states.len(), dt)..]
             .iter()
             .all(|x| bound.iter().all(|b| b.holds(x)))
+    }
+
+    /// Per condition, the largest deviation over the window as a fraction of its
+    /// tolerance (the condition held throughout when below 1): what `apply` shows so
+    /// that a failed episode says which condition failed and by how much. Empty for an
+    /// unbound criterion.
+    pub fn worst_in_window(&self, states: &[Vec<f64>], dt: f64) -> Vec<f64> {
+        let Some(bound) = &self.bound else {
+            return Vec::new();
+        };
+        let window = &states[self.window_start(states.len(), dt)..];
+        bound
+            .iter()
+            .map(|b| {
+                window
+                    .iter()
+                    .map(|x| {
+                        let (d, tol) = b.deviation(x);
+                        d / tol
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
+    /// Short names of the conditions, in order (`upper link angle`, `p`, …).
+    pub fn labels(&self) -> Vec<String> {
+        self.conditions
+            .iter()
+            .map(|c| match (&c.state, &c.link_angle, &c.point) {
+                (Some(s), _, _) => s.clone(),
+                (_, Some(l), _) => format!("{l} angle"),
+                (_, _, Some(p)) => format!("{p} point"),
+                _ => "?".into(),
+            })
+            .collect()
+    }
+
+    fn window_start(&self, len: usize, dt: f64) -> usize {
+        len - ((self.window / dt).round() as usize + 1).min(len)
     }
 }
 
@@ -339,6 +410,21 @@ mod tests {
         );
         c.bind(&ebpilco_plants::CartPoleOde::default().spec()).unwrap();
         c
+    }
+
+    #[test]
+    fn the_worst_deviation_per_condition_says_which_failed_and_by_how_much() {
+        let c = cartpole_criterion();
+        assert_eq!(c.labels(), ["p", "theta"]);
+        let mut states: Vec<Vec<f64>> = (0..61).map(|_| vec![0.05, 0.0, PI, 0.0]).collect();
+        states[10] = vec![5.0, 0.0, 0.0, 0.0]; // before the window: ignored
+        states[50][2] = PI + 11.5f64.to_radians();
+        let w = c.worst_in_window(&states, 0.05);
+        assert!((w[0] - 0.5).abs() < 1e-12 && (w[1] - 1.15).abs() < 1e-12, "{w:?}");
+        assert!(!c.evaluate(&states, 0.05), "1.15 tolerances: fails");
+        states[50][2] = PI - 9.0f64.to_radians();
+        assert!((c.worst_in_window(&states, 0.05)[1] - 0.9).abs() < 1e-12);
+        assert!(c.evaluate(&states, 0.05));
     }
 
     #[test]
