@@ -61,6 +61,14 @@ fn check_names_the_one_broken_key() {
             "stages.4.optimizer.backtrack_ratio=0.5",
             "McPilco.backtrack_ratio: must be 0 (off) or a finite number > 1",
         ),
+        (
+            "stages.2.decay_factor=1.5",
+            "IlqrExploration.decay_factor: must be in (0, 1], got 1.5",
+        ),
+        (
+            "stages.2.decay=nan",
+            "IlqrExploration.decay: must be a finite number ≥ 0, got NaN",
+        ),
         // Settings that only the plant's spec can check, refused on load rather
         // than at the first fit, plan or policy initialisation of a run.
         ("policy.basis=0", "[policy]: basis: must be at least 1"),

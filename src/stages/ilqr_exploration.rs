@@ -96,21 +96,43 @@ impl Stage for IlqrExploration {
 
     fn check(&self, tables: Tables) -> Result<()> {
         tables.require("IlqrExploration", &["[model]", "[optimizer]", "[cost]"], "")?;
-        if self.trials == 0
-            || !(self.decay >= 0.0
-                && self.noise_fraction.is_finite()
-                && self.noise_fraction >= 0.0
-                && self.decay_factor > 0.0
-                && self.decay_factor <= 1.0
-                && self.clip_margin >= 0.0
-                && self.plan_margin >= 0.0)
-        {
-            return Err(Error::invalid(
-                "IlqrExploration",
-                "needs trials ≥ 1, decay ≥ 0, noise_fraction ≥ 0, 0 < decay_factor ≤ 1, clip_margin ≥ 0 and plan_margin ≥ 0",
-            ));
-        }
-        Ok(())
+        let non_negative = |v: f64| v >= 0.0 && v.is_finite();
+        ebpilco_api::error::first_broken_rule(
+            "IlqrExploration",
+            &[
+                ("trials", self.trials > 0, "≥ 1", self.trials.to_string()),
+                (
+                    "decay",
+                    non_negative(self.decay),
+                    "a finite number ≥ 0",
+                    self.decay.to_string(),
+                ),
+                (
+                    "noise_fraction",
+                    non_negative(self.noise_fraction),
+                    "a finite number ≥ 0",
+                    self.noise_fraction.to_string(),
+                ),
+                (
+                    "decay_factor",
+                    self.decay_factor > 0.0 && self.decay_factor <= 1.0,
+                    "in (0, 1]",
+                    self.decay_factor.to_string(),
+                ),
+                (
+                    "clip_margin",
+                    non_negative(self.clip_margin),
+                    "a finite number ≥ 0",
+                    self.clip_margin.to_string(),
+                ),
+                (
+                    "plan_margin",
+                    non_negative(self.plan_margin),
+                    "a finite number ≥ 0",
+                    self.plan_margin.to_string(),
+                ),
+            ],
+        )
     }
 
     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {

@@ -71,6 +71,19 @@ impl Error {
     }
 }
 
+/// The first of `rules` — `(key, holds, what it must be, the value)` — that does not
+/// hold, as an error naming `what.key`, the rule and the value: one broken key per
+/// message, not the list of every rule.
+pub fn first_broken_rule(what: &str, rules: &[(&str, bool, &str, String)]) -> Result<()> {
+    match rules.iter().find(|(_, ok, _, _)| !ok) {
+        Some((key, _, rule, got)) => Err(Error::invalid(
+            format!("{what}.{key}"),
+            format!("must be {rule}, got {got}"),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Checks that `values` has `expected` entries, all finite.
 pub fn check_vector(what: &str, values: &[f64], expected: usize) -> Result<()> {
     if values.len() != expected {

@@ -200,13 +200,7 @@ impl McPilco {
                 self.measurement_noise.to_string(),
             ),
         ];
-        match rules.iter().find(|(_, ok, _, _)| !ok) {
-            Some((key, _, rule, got)) => Err(Error::invalid(
-                format!("McPilco.{key}"),
-                format!("must be {rule}, got {got}"),
-            )),
-            None => Ok(()),
-        }
+        ebpilco_api::error::first_broken_rule("McPilco", &rules)
     }
 
     /// One forward pass with up to [`NAN_RETRIES`] fresh draws until the cost is finite.
