@@ -69,6 +69,10 @@ fn check_names_the_one_broken_key() {
             "stages.2.decay=nan",
             "IlqrExploration.decay: must be a finite number ≥ 0, got NaN",
         ),
+        (
+            "stages.3.bayesian.logdet_weight=-1.0",
+            "bayesian.logdet_weight: must be a finite number > 0, got -1",
+        ),
         // Settings that only the plant's spec can check, refused on load rather
         // than at the first fit, plan or policy initialisation of a run.
         ("policy.basis=0", "[policy]: basis: must be at least 1"),

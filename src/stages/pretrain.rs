@@ -138,7 +138,15 @@ impl Stage for PretrainPolicy {
                 "trajectories must be at least 1",
             ));
         }
-        Ok(())
+        if !(self.input_noise_std >= 0.0 && self.input_noise_std.is_finite()) {
+            return Err(Error::invalid(
+                "PretrainPolicy.input_noise_std",
+                format!("must be a finite number ≥ 0, got {}", self.input_noise_std),
+            ));
+        }
+        // Checked whatever the method, so that switching `method` to bayesian later
+        // cannot surface a bad key only after the exploration trials.
+        self.bayesian.check()
     }
 
     fn prepare(&mut self, ctx: TrialContext<'_>) -> Result<Preparation> {

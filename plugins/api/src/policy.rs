@@ -124,6 +124,41 @@ impl Default for BayesianPretrain {
     }
 }
 
+impl BayesianPretrain {
+    /// Checks the settings; an error names the first key that breaks its rule.
+    pub fn check(&self) -> Result<()> {
+        crate::error::first_broken_rule(
+            "bayesian",
+            &[
+                (
+                    "logdet_weight",
+                    self.logdet_weight > 0.0 && self.logdet_weight.is_finite(),
+                    "a finite number > 0",
+                    self.logdet_weight.to_string(),
+                ),
+                (
+                    "min_noise_fraction",
+                    self.min_noise_fraction > 0.0 && self.min_noise_fraction < 1.0,
+                    "in (0, 1)",
+                    self.min_noise_fraction.to_string(),
+                ),
+                (
+                    "mean_prior_std",
+                    self.mean_prior_std > 0.0 && self.mean_prior_std.is_finite(),
+                    "a finite number > 0",
+                    self.mean_prior_std.to_string(),
+                ),
+                (
+                    "dropout",
+                    (0.0..1.0).contains(&self.dropout),
+                    "in [0, 1)",
+                    self.dropout.to_string(),
+                ),
+            ],
+        )
+    }
+}
+
 /// What a pretraining did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PretrainReport {

@@ -661,17 +661,7 @@ impl Policy for RbfPolicy {
                 (sse, 0)
             }
             PretrainMethod::Bayesian(cfg) => {
-                if !(cfg.logdet_weight > 0.0
-                    && cfg.min_noise_fraction > 0.0
-                    && cfg.min_noise_fraction < 1.0
-                    && cfg.mean_prior_std > 0.0
-                    && (0.0..1.0).contains(&cfg.dropout))
-                {
-                    return Err(Error::invalid(
-                        "pretraining",
-                        "bayesian needs logdet_weight > 0, 0 < min_noise_fraction < 1, mean_prior_std > 0 and 0 ≤ dropout < 1",
-                    ));
-                }
+                cfg.check()?;
                 let spreads: Vec<f64> = targets
                     .iter()
                     .zip(&p.bounds)
