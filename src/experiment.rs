@@ -52,6 +52,18 @@ pub struct ExperimentConfig {
     pub stages: Vec<Box<dyn Stage>>,
 }
 
+/// A check of the loaded config (no line or key to point at) as an error naming the
+/// file and, when there is one, the table.
+fn whole_file_error(path: &Path, table: &str, e: ebpilco_api::Error) -> ConfigError {
+    ConfigError {
+        file: path.to_path_buf(),
+        line: None,
+        table: table.into(),
+        key: None,
+        message: e.to_string(),
+    }
+}
+
 fn default_seed() -> u64 {
     1
 }
@@ -67,13 +79,7 @@ impl ExperimentConfig {
     /// [`config::compose`] for the order and the merge rules.
     pub fn load_with(path: &Path, overrides: &Overrides) -> Result<Self, ConfigError> {
         let mut cfg: Self = config::load_with(path, overrides)?;
-        cfg.bind().map_err(|e| ConfigError {
-            file: path.to_path_buf(),
-            line: None,
-            table: String::new(),
-            key: None,
-            message: e.to_string(),
-        })?;
+        cfg.bind().map_err(|e| whole_file_error(path, "", e))?;
         Ok(cfg)
     }
 
@@ -218,13 +224,10 @@ impl ModelTable {
     /// checks the model's settings against the plant (`DynamicsModel::check`).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let table: Self = config::load(path)?;
-        table.model.check(&table.plant.spec()).map_err(|e| ConfigError {
-            file: path.to_path_buf(),
-            line: None,
-            table: "model".into(),
-            key: None,
-            message: e.to_string(),
-        })?;
+        table
+            .model
+            .check(&table.plant.spec())
+            .map_err(|e| whole_file_error(path, "model", e))?;
         Ok(table)
     }
 }

@@ -269,32 +269,8 @@ impl Bound {
     }
 
     fn holds(&self, x: &[f64]) -> bool {
-        match self {
-            Bound::State {
-                index,
-                angle,
-                target,
-                tolerance,
-            } => {
-                let d = x[*index] - target;
-                (if *angle { wrap(d) } else { d }).abs() < *tolerance
-            }
-            Bound::LinkAngle {
-                chain,
-                link,
-                target,
-                tolerance,
-            } => wrap(chain.link_angle(*link, x) - target).abs() < *tolerance,
-            Bound::Point {
-                chain,
-                link,
-                goal,
-                tolerance,
-            } => {
-                let p = chain.link_position(*link, x);
-                (p[0] - goal[0]).hypot(p[1] - goal[1]) < *tolerance
-            }
-        }
+        let (deviation, tolerance) = self.deviation(x);
+        deviation < tolerance
     }
 }
 

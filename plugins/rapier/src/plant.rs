@@ -197,15 +197,6 @@ fn check_mass_matrix(model: &Model, m: &[Vec<f64>]) -> Result<()> {
             "moves no mass or inertia (a massless link, or a point mass on the joint axis)",
         ));
     }
-    if !scale.is_finite() {
-        return Err(err(
-            heaviest,
-            &format!(
-                "moves an inertia of {scale} (kg·m² or kg): the URDF's masses or inertias are too large"
-            ),
-        ));
-    }
-
     // Cholesky: a pivot that vanishes marks a joint that, with the joints before it
     // (in tree order), can move without moving any mass.
     let n = m.len();
