@@ -1,7 +1,8 @@
 //! `ebpilco apply`: replays a finished run's learned policy on a plant — the run's
 //! own or another config's `[plant]` — for a number of episodes, with the run's
 //! rollout settings (horizon, measurement noise, initial-state distribution),
-//! success criterion and reporting cost.
+//! success criterion and reporting cost, any of them changed by `--set` (a
+//! robustness check: no measurement noise, a wider initial spread, a heavier link).
 
 use std::path::{Path, PathBuf};
 
@@ -9,10 +10,11 @@ use anyhow::{Context, Result, bail};
 use ebpilco_api::Policy;
 use serde::Serialize;
 
+use crate::ExperimentConfig;
 use crate::episodes::Episodes;
 use crate::stats::discover;
 use crate::stats::percentile::percentile;
-use crate::{ExperimentConfig, PlantTable};
+use ebpilco_api::config::Overrides;
 
 /// What to replay, where, and how often.
 #[derive(Debug, Clone)]
@@ -27,6 +29,10 @@ pub struct ApplyOptions {
     pub seed: Option<u64>,
     /// The trial whose policy to replay (default: the final one).
     pub trial: Option<usize>,
+    /// `KEY=VALUE` overrides of the run's config, applied after `plant` as in `run
+    /// --set`: `rollout.noise_std=0` replays without measurement noise,
+    /// `rollout.x0_var=0.0025` from a wider initial-state spread.
+    pub set: Vec<String>,
 }
 
 /// The outcome of `apply`, printed as its JSON line.
@@ -40,6 +46,8 @@ pub struct ApplyReport {
     pub plant: Option<String>,
     /// The seed of the episodes.
     pub seed: u64,
+    /// The `--set` overrides the episodes ran with (empty: the run's own settings).
+    pub set: Vec<String>,
     /// The reporting cost of each episode (summed over its time steps).
     pub costs: Vec<f64>,
     /// Whether each episode met the success criterion.
@@ -71,7 +79,32 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
             config_file.display()
         );
     }
-    let mut cfg = ExperimentConfig::load(&config_file)?;
+    // The run's own config, for its plant's interface; the episodes use it with the
+    // overrides (`--plant`, then `--set`), composed as `run` composes them.
+    let own_cfg = ExperimentConfig::load(&config_file)?;
+    let mut cfg = if opts.plant.is_none() && opts.set.is_empty() {
+        own_cfg
+    } else {
+        let overrides = Overrides {
+            plant: opts.plant.clone(),
+            set: opts.set.clone(),
+        };
+        let cfg = ExperimentConfig::load_with(&config_file, &overrides)?;
+        let (own, spec) = (own_cfg.plant.spec(), cfg.plant.spec());
+        if own.state_names != spec.state_names || own.input_names != spec.input_names || own.dt != spec.dt {
+            bail!(
+                "{}: its plant (states {:?}, inputs {:?}, dt {}) does not match the run's (states {:?}, inputs {:?}, dt {})",
+                opts.plant.as_deref().unwrap_or(Path::new("--set")).display(),
+                spec.state_names,
+                spec.input_names,
+                spec.dt,
+                own.state_names,
+                own.input_names,
+                own.dt
+            );
+        }
+        cfg
+    };
     let run = discover::read_run(dir)?;
     let trial = match opts.trial {
         Some(t) => {
@@ -111,24 +144,8 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     })?;
     let policy: Box<dyn Policy> =
         serde_json::from_str(&text).with_context(|| format!("{}: not a policy", policy_file.display()))?;
-    let own = cfg.plant.spec();
-    let mut plant = match &opts.plant {
-        Some(p) => PlantTable::load(p)?,
-        None => cfg.plant.clone(),
-    };
+    let mut plant = cfg.plant.clone();
     let spec = plant.spec();
-    if own.state_names != spec.state_names || own.input_names != spec.input_names || own.dt != spec.dt {
-        bail!(
-            "{}: its plant (states {:?}, inputs {:?}, dt {}) does not match the run's (states {:?}, inputs {:?}, dt {})",
-            opts.plant.as_deref().unwrap_or(Path::new("plant")).display(),
-            spec.state_names,
-            spec.input_names,
-            spec.dt,
-            own.state_names,
-            own.input_names,
-            own.dt
-        );
-    }
     // The report cost's and the success conditions' geometry (tip, link lengths) come
     // from the plant the policy is replayed on.
     cfg.bind_plant_tables(&spec).with_context(|| {
@@ -156,6 +173,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
         run: dir.display().to_string(),
         trial,
         plant: opts.plant.as_ref().map(|p| p.display().to_string()),
+        set: opts.set.clone(),
         seed,
         success_rate: successes.iter().filter(|&&s| s).count() as f64 / successes.len() as f64,
         median_cost: percentile(&costs, 50.0).unwrap_or(f64::NAN),

@@ -193,6 +193,11 @@ enum Command {
         /// Trial whose policy to replay (default: the final one).
         #[arg(long)]
         trial: Option<usize>,
+        /// Override one value of the run's config for the episodes, after `--plant`
+        /// (repeatable), as `run --set`: `rollout.noise_std=0` replays without
+        /// measurement noise, `rollout.x0_var=0.0025` from a wider initial spread.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Run the config's trajectory optimiser once from the initial-state mean, on its
     /// model or on the plant itself; optionally run the plan's feedback law on the plant.
@@ -467,12 +472,14 @@ fn run(cli: Cli) -> Result<()> {
             episodes,
             seed,
             trial,
+            set,
         } => apply_policy(ApplyOptions {
             run_dir,
             plant,
             episodes,
             seed,
             trial,
+            set,
         }),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
@@ -541,6 +548,9 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
         r.costs.len(),
         r.seed
     );
+    if !r.set.is_empty() {
+        println!("with --set {}", r.set.join(" --set "));
+    }
     // One column per success condition: its worst deviation in the window over its
     // tolerance, so a failed episode shows which condition failed and by how much.
     println!(

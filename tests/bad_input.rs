@@ -62,6 +62,10 @@ fn check_names_the_one_broken_key() {
             "McPilco.backtrack_ratio: must be 0 (off) or a finite number > 1",
         ),
         (
+            "stages.4.particle_margin=-1.0",
+            "McPilcoTrials.particle_margin: must be a finite number ≥ 0 (s), got -1",
+        ),
+        (
             "stages.2.decay_factor=1.5",
             "IlqrExploration.decay_factor: must be in (0, 1], got 1.5",
         ),

@@ -313,6 +313,40 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
         "{median} vs {recorded}"
     );
 
+    // --set changes the episodes' settings: without measurement noise and initial
+    // spread every episode is the same (and differs from the noisy ones); a wrong key
+    // is named.
+    let exact = ok(&ebpilco(&[
+        "apply",
+        s(&run),
+        "--episodes",
+        "3",
+        "--set",
+        "rollout.noise_std=0",
+        "--set",
+        "rollout.x0_var=0",
+    ]));
+    let r_exact = report(&exact);
+    assert_eq!(r_exact["set"][0], "rollout.noise_std=0", "{exact}");
+    let costs: Vec<f64> = r_exact["costs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap())
+        .collect();
+    assert!(costs.iter().all(|c| c == &costs[0]), "{exact}");
+    assert!(
+        r["costs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|c| c.as_f64() != Some(costs[0])),
+        "{own}"
+    );
+    let bad = ebpilco(&["apply", s(&run), "--set", "rollout.nosie_std=0"]);
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("nosie_std"), "{}", stderr(&bad));
+
     let rapier = ok(&ebpilco(&[
         "apply",
         s(&run),

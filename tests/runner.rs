@@ -193,6 +193,12 @@ fn a_short_mc_pilco_run_improves_the_policy() {
         out.to_str().unwrap(),
     ]));
     assert!(text.contains("McPilcoTrials"), "{text}");
+    assert!(
+        !std::fs::read_to_string(out.join("config.toml"))
+            .unwrap()
+            .contains("particle_margin"),
+        "a default margin leaves the resolved config as it was"
+    );
     let s = summary(&out);
     let details: std::collections::HashMap<String, f64> = serde_json::from_value(serde_json::Value::Object(
         s["trials"][1]["details"]
@@ -207,6 +213,43 @@ fn a_short_mc_pilco_run_improves_the_policy() {
     assert!(
         details["final_particle_cost"] < details["initial_particle_cost"],
         "{details:?}"
+    );
+    assert!(!details.contains_key("particle_steps"), "{details:?}");
+
+    // With a margin the particles run past the trial's 3 s: 0.5 s = 10 more steps,
+    // and the particle cost sums over them too.
+    let margin = dir.path().join("margin");
+    ok(&ebpilco(&[
+        "run",
+        cfg.to_str().unwrap(),
+        "--out",
+        margin.to_str().unwrap(),
+        "--set",
+        "stages.2.particle_margin=0.5",
+        "--max-trials",
+        "2",
+    ]));
+    let m = summary(&margin);
+    let detail = |name: &str| -> f64 {
+        m["trials"][1]["details"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|d| d[0] == name)
+            .unwrap_or_else(|| panic!("no {name}: {m}"))[1]
+            .as_f64()
+            .unwrap()
+    };
+    assert_eq!(detail("particle_steps"), 70.0);
+    assert!(
+        detail("initial_particle_cost") > details["initial_particle_cost"],
+        "the same policy pays for 10 more steps: {} vs {}",
+        detail("initial_particle_cost"),
+        details["initial_particle_cost"]
+    );
+    assert_eq!(
+        m["trials"][0]["cost"], s["trials"][0]["cost"],
+        "the random trial is the same"
     );
     let policy = std::fs::read_to_string(out.join("trial_001/policy.json")).unwrap();
     assert!(

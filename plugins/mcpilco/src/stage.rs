@@ -25,9 +25,19 @@ pub struct McPilcoTrials {
     /// The cost the policy minimises (required: MC-PILCO's saturating cost on the
     /// plant's own states, or a tip cost).
     pub cost: Box<dyn Cost>,
+    /// Seconds the particles are simulated beyond the trial's horizon (0: the
+    /// trial's horizon, as the reference). A policy that reaches the goal but does
+    /// not hold it — an upright balance that is slowly unstable — costs little
+    /// within the horizon; simulated past it, the particles that fall pay for it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub particle_margin: f64,
     /// Trials done so far (state).
     #[serde(default)]
     pub done: usize,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_trials() -> usize {
@@ -66,6 +76,12 @@ impl Stage for McPilcoTrials {
         if self.trials == 0 {
             return Err(Error::invalid("McPilcoTrials", "trials must be at least 1"));
         }
+        if !(self.particle_margin.is_finite() && self.particle_margin >= 0.0) {
+            return Err(Error::invalid(
+                "McPilcoTrials.particle_margin",
+                format!("must be a finite number ≥ 0 (s), got {}", self.particle_margin),
+            ));
+        }
         self.optimizer.check()
     }
 
@@ -86,6 +102,7 @@ impl Stage for McPilcoTrials {
 
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
+        let particle_steps = ctx.steps + (self.particle_margin / ctx.spec.dt).round() as usize;
         let report = self.optimizer.optimize(
             policy.as_mut(),
             &*model,
@@ -93,7 +110,7 @@ impl Stage for McPilcoTrials {
             ctx.spec,
             &x_mean,
             ctx.rollout.x0_var,
-            ctx.steps,
+            particle_steps,
             self.done == 0,
             ctx.rng,
             ctx.observer,
@@ -129,6 +146,9 @@ impl Stage for McPilcoTrials {
         if let Some(k) = report.reverted_to_step {
             details.push(("reverted_to_step_cost".into(), report.costs[k].0));
             details.push(("reverted_to_step".into(), k as f64));
+        }
+        if particle_steps != ctx.steps {
+            details.push(("particle_steps".into(), particle_steps as f64));
         }
         if report.backtracks > 0 {
             details.push(("backtracks".into(), report.backtracks as f64));
