@@ -82,7 +82,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     // The run's own config, for its plant's interface; the episodes use it with the
     // overrides (`--plant`, then `--set`), composed as `run` composes them.
     let own_cfg = ExperimentConfig::load(&config_file)?;
-    let mut cfg = if opts.plant.is_none() && opts.set.is_empty() {
+    let cfg = if opts.plant.is_none() && opts.set.is_empty() {
         own_cfg
     } else {
         let overrides = Overrides {
@@ -144,16 +144,10 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     })?;
     let policy: Box<dyn Policy> =
         serde_json::from_str(&text).with_context(|| format!("{}: not a policy", policy_file.display()))?;
+    // Loading bound the report cost and the success conditions to the plant the policy
+    // is replayed on: their geometry (tip, link lengths) comes from it.
     let mut plant = cfg.plant.clone();
     let spec = plant.spec();
-    // The report cost's and the success conditions' geometry (tip, link lengths) come
-    // from the plant the policy is replayed on.
-    cfg.bind_plant_tables(&spec).with_context(|| {
-        format!(
-            "binding the run's [report_cost] and [success] to {}",
-            opts.plant.as_deref().unwrap_or(Path::new("its plant")).display()
-        )
-    })?;
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
     let x_mean = cfg.rollout.mean(&plant.rest_state());
     let seed = opts.seed.unwrap_or(cfg.seed);

@@ -86,7 +86,8 @@ pub struct McPilco {
     pub model_noise: bool,
 }
 
-fn is_zero(v: &f64) -> bool {
+/// Whether a setting is at its "off" value of 0 (left out of a written config).
+pub(crate) fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 

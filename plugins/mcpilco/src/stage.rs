@@ -8,7 +8,7 @@ use ebpilco_api::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::optimizer::McPilco;
+use crate::optimizer::{McPilco, is_zero};
 
 /// Each trial: fit the model on all data, optimise the experiment's policy by
 /// MC-PILCO on it (the first trial of the stage with `first_steps`, later ones with
@@ -34,10 +34,6 @@ pub struct McPilcoTrials {
     /// Trials done so far (state).
     #[serde(default)]
     pub done: usize,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 fn default_trials() -> usize {
