@@ -137,7 +137,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let policy_file = trial_dir.join("policy.json");
     let text = std::fs::read_to_string(&policy_file).with_context(|| {
         format!(
-            "{}: cannot read (trial {trial}, {}, may not have applied a policy)",
+            "{}: cannot read (trial {trial}, {}: it may not have applied a policy, or the folder is compacted — `repeat --keep final` keeps only the final trial's)",
             policy_file.display(),
             recorded.stage
         )

@@ -13,6 +13,7 @@
 
 pub mod apply;
 pub mod bench;
+pub mod compact;
 pub mod compare;
 pub mod episodes;
 pub mod experiment;

@@ -11,7 +11,7 @@ use ebpilco::compare::{CompareOptions, compare};
 use ebpilco::fsutil::{refuse_input, write_atomic};
 use ebpilco::plan::{PlanOptions, PlanTables, plan};
 use ebpilco::progress::ProgressLine;
-use ebpilco::repeat::{RepeatOptions, repeat};
+use ebpilco::repeat::{Keep, RepeatOptions, repeat};
 use ebpilco::run_folder::Start;
 use ebpilco::runner::Runner;
 use ebpilco::seeds::{Shard, parse_seed_list, parse_seeds};
@@ -138,6 +138,12 @@ enum Command {
         /// that variants of one config (--set, --plant) do not share a folder.
         #[arg(long)]
         name: Option<String>,
+        /// What each finished seed's folder keeps: `all`, or `final` — config,
+        /// summary, log, every trial's metrics and trajectory, the final trial's
+        /// policy and model; no resume state (the seed re-runs to regenerate it).
+        /// `final` also compacts seeds finished earlier.
+        #[arg(long, value_enum, default_value_t = Keep::All)]
+        keep: Keep,
         #[command(flatten)]
         compose: ComposeArgs,
     },
@@ -444,9 +450,11 @@ fn run(cli: Cli) -> Result<()> {
             out,
             shard,
             name,
+            keep,
             compose,
         } => {
             let opts = RepeatOptions {
+                keep,
                 configs,
                 name,
                 overrides: compose.overrides(),

@@ -49,6 +49,19 @@ pub struct RepeatOptions {
     pub out: PathBuf,
     /// Only this shard of the seed list.
     pub shard: Option<Shard>,
+    /// What each finished seed's folder keeps.
+    pub keep: Keep,
+}
+
+/// What a finished seed's folder keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Keep {
+    /// Everything, including each trial's resume state.
+    #[default]
+    All,
+    /// The compact form (see [`crate::compact`]): what the results need, no resume
+    /// state; applied to seeds finished by earlier repeats too.
+    Final,
 }
 
 /// One seed of one config.
@@ -65,6 +78,8 @@ struct Job {
 /// How a job ended.
 enum Outcome {
     Done,
+    /// Finished, then compacted as `--keep` asked (what was removed).
+    Compacted(String),
     Failed(String),
 }
 
@@ -189,10 +204,18 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
         "{:<24} {:>6} {:>12} {:>8} {:>14} {:>10}",
         "method", "seed", "final cost", "success", "first success", "seconds"
     );
+    let mut failures = Vec::new();
     for job in &skipped {
-        println!("{}", seed_line(job, "(already complete)"));
+        let note = match compact_if_asked(job, opts.keep) {
+            Ok(note) => format!("(already complete{note})"),
+            Err(e) => {
+                failures.push(format!("{} seed {}: {e:#}", job.stem, job.seed));
+                format!("(already complete; not compacted: {e:#})")
+            }
+        };
+        println!("{}", seed_line(job, &note));
     }
-    let failures = run_all(jobs, opts)?;
+    failures.extend(run_all(jobs, opts)?);
     let failed = || format!("{} run(s) failed:\n  {}", failures.len(), failures.join("\n  "));
     let methods = match discover::find_runs(std::slice::from_ref(&opts.out)) {
         Ok(m) => m,
@@ -236,8 +259,16 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
         }
         drop(tx);
         for (job, outcome) in rx {
+            let outcome = match outcome {
+                Outcome::Done => match compact_if_asked(&job, opts.keep) {
+                    Ok(note) => Outcome::Compacted(note),
+                    Err(e) => Outcome::Failed(format!("{e:#}")),
+                },
+                failed => failed,
+            };
             match outcome {
                 Outcome::Done => println!("{}", seed_line(&job, "")),
+                Outcome::Compacted(note) => println!("{}", seed_line(&job, note.trim_start_matches("; "))),
                 Outcome::Failed(why) => {
                     let line = format!(
                         "{} seed {}: {why}; log: {}",
@@ -356,6 +387,24 @@ fn stop_with_parent(cmd: &mut Command) {
 /// it by hand before restarting the seed).
 #[cfg(not(target_os = "linux"))]
 fn stop_with_parent(_cmd: &mut Command) {}
+
+/// Compacts the finished seed's folder if `keep` asks for it; a note for its line
+/// (empty when nothing was removed).
+fn compact_if_asked(job: &Job, keep: Keep) -> Result<String> {
+    if keep == Keep::All {
+        return Ok(String::new());
+    }
+    let done = crate::compact::compact(&job.dir)?;
+    Ok(if done.files == 0 {
+        String::new()
+    } else {
+        format!(
+            "; compacted: {} files, {:.1} MB",
+            done.files,
+            done.bytes as f64 / 1e6
+        )
+    })
+}
 
 /// `method seed final-cost success first-success seconds` from the seed's summary.
 fn seed_line(job: &Job, note: &str) -> String {

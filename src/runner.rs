@@ -101,8 +101,15 @@ pub fn preparation_rng(seed: u64, trial: usize) -> ChaCha8Rng {
     rng
 }
 
+/// The small files people read (`summary.json`, `metrics.json`): indented.
 fn json<T: Serialize + ?Sized>(value: &T) -> Result<String> {
     serde_json::to_string_pretty(value).map_err(|e| Error::invalid("serialising run output", e.to_string()))
+}
+
+/// The bulk (resume state, rollouts, models, policies): without indentation, about
+/// half the size; `jq .` shows it indented.
+fn data_json<T: Serialize + ?Sized>(value: &T) -> Result<String> {
+    serde_json::to_string(value).map_err(|e| Error::invalid("serialising run output", e.to_string()))
 }
 
 impl Runner {
@@ -171,7 +178,9 @@ impl Runner {
                 run_assets::check_unchanged(&self.out, &assets)?;
             }
         }
-        if next > 0 {
+        if next > 0 && next >= self.total_trials() {
+            observer.message(&format!("the run is finished ({next} trials): nothing to do"));
+        } else if next > 0 {
             observer.message(&format!("resuming after {next} complete trial(s)"));
         } else {
             // A fresh run, or a resume with no complete trial to continue from (a run
@@ -241,7 +250,7 @@ impl Runner {
                     };
                     write_atomic(
                         &self.trial_dir(trial).join("state.json"),
-                        json(&state)?.as_bytes(),
+                        data_json(&state)?.as_bytes(),
                     )?;
                     let succeeded = entry.success;
                     summary.seconds += entry.seconds;
@@ -323,14 +332,14 @@ impl Runner {
             &dir.join("trajectory.csv"),
             trajectory_csv(&self.spec, r).as_bytes(),
         )?;
-        write_atomic(&dir.join("rollout.json"), json(r)?.as_bytes())?;
+        write_atomic(&dir.join("rollout.json"), data_json(r)?.as_bytes())?;
         let metrics = serde_json::json!({ "seed": self.config.seed, "metrics": &entry });
         write_atomic(&dir.join("metrics.json"), json(&metrics)?.as_bytes())?;
         if let Some(p) = &out.policy {
-            write_atomic(&dir.join("policy.json"), json(p)?.as_bytes())?;
+            write_atomic(&dir.join("policy.json"), data_json(p)?.as_bytes())?;
         }
         if let Some(m) = self.config.model.as_deref().filter(|m| m.spec().is_some()) {
-            write_atomic(&dir.join("model.json"), json(m)?.as_bytes())?;
+            write_atomic(&dir.join("model.json"), data_json(m)?.as_bytes())?;
         }
         Ok(entry)
     }
@@ -360,6 +369,16 @@ impl Runner {
                 self.out.display().to_string(),
                 "holds a run of another config or seed; resume needs the same ones",
             ));
+        }
+        // A finished run's summary lists every trial: the completion marker. A folder
+        // compacted by `repeat --keep final` has no resume state left, and needs none.
+        let total = self.total_trials();
+        if let Some(finished) =
+            read_summary(&self.out.join("summary.json")).filter(|s| s.trials.len() >= total && done < total)
+        {
+            summary.trials = finished.trials;
+            summary.seconds = finished.seconds;
+            return Ok(summary.trials.len());
         }
         if done == 0 {
             return Ok(0);
@@ -403,6 +422,11 @@ impl Runner {
         }
         Ok(done)
     }
+}
+
+/// The run summary in `path`, if there is a readable one.
+fn read_summary(path: &Path) -> Option<Summary> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
 /// `t, <states>, measured_<states>, <inputs>`; the last row has no inputs.

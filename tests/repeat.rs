@@ -145,6 +145,99 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
     let again = repeat_again();
     assert!(again.contains("0 to run, 3 already complete"), "{again}");
 
+    // `--keep final` compacts the finished seeds: no resume state, of the trials only
+    // the final one's trajectory, policy and model.
+    let before = json(&one.join("summary.json"));
+    let text = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--out",
+        s(&one),
+        "--keep",
+        "final",
+    ]));
+    assert!(
+        text.contains("0 to run, 3 already complete") && text.contains("compacted: "),
+        "{text}"
+    );
+    for seed in 1..=3 {
+        let run = one.join(format!("short/seed{seed}"));
+        for f in ["config.toml", "summary.json", "log.txt"] {
+            assert!(run.join(f).is_file(), "seed {seed} {f}");
+        }
+        for t in 0..3 {
+            let trial = run.join(format!("trial_{t:03}"));
+            let last = t == 2;
+            for (f, kept) in [
+                ("metrics.json", false),
+                ("trajectory.csv", last),
+                ("state.json", false),
+                ("rollout.json", false),
+                ("model.json", last),
+                ("policy.json", last),
+            ] {
+                assert_eq!(trial.join(f).is_file(), kept, "seed {seed} trial {t} {f}");
+            }
+        }
+    }
+    assert_eq!(
+        without_seconds(&before),
+        without_seconds(&json(&one.join("summary.json")))
+    );
+    // A second compaction removes nothing; the seeds stay finished.
+    let again = ok(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--out",
+        s(&one),
+        "--keep",
+        "final",
+    ]));
+    assert!(
+        again.contains("0 to run, 3 already complete") && !again.contains("compacted: "),
+        "{again}"
+    );
+    // `run --resume` honours the completion marker: nothing is run or rewritten.
+    let seed2 = one.join("short/seed2");
+    let trajectory = std::fs::read(seed2.join("trial_002/trajectory.csv")).unwrap();
+    let resumed = ebpilco(&["run", s(&cfg), "--seed", "2", "--out", s(&seed2), "--resume"]);
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&resumed.stdout),
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert!(resumed.status.success(), "{said}");
+    assert!(said.contains("3 trial(s) in"), "{said}");
+    assert_eq!(
+        std::fs::read(seed2.join("trial_002/trajectory.csv")).unwrap(),
+        trajectory
+    );
+    assert!(!seed2.join("trial_002/state.json").exists());
+    // The final policy still replays; an earlier one is named as compacted away.
+    ok(&ebpilco(&["apply", s(&seed2), "--episodes", "1"]));
+    let err = stderr(&ebpilco(&["apply", s(&seed2), "--trial", "1"]));
+    assert!(err.contains("the folder is compacted"), "{err}");
+    // An unfinished run is not compacted.
+    let unfinished = tmp.path().join("unfinished");
+    ok(&ebpilco(&[
+        "run",
+        s(&cfg),
+        "--seed",
+        "9",
+        "--out",
+        s(&unfinished),
+        "--max-trials",
+        "1",
+    ]));
+    let err = format!("{:#}", ebpilco::compact::compact(&unfinished).unwrap_err());
+    assert!(err.contains("the run has finished 1 of 3 trials"), "{err}");
+    assert!(unfinished.join("trial_000/state.json").is_file());
+
+    // The figures regenerate from the compact form.
     let plots = tmp.path().join("plots");
     let text = ok(&ebpilco(&[
         "compare",
@@ -164,17 +257,6 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}");
         assert!(bytes.len() > 10_000, "{name}: {} bytes", bytes.len());
     }
-
-    // A finished seed compacted for committing (its trials' resume state deleted,
-    // summary kept) is still finished: not run again.
-    for t in 0..3 {
-        let trial = one.join(format!("short/seed2/trial_{t:03}"));
-        for f in ["state.json", "model.json", "rollout.json"] {
-            let _ = std::fs::remove_file(trial.join(f));
-        }
-    }
-    let compacted = repeat_again();
-    assert!(compacted.contains("0 to run, 3 already complete"), "{compacted}");
 }
 
 #[test]

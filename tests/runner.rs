@@ -253,7 +253,7 @@ fn a_short_mc_pilco_run_improves_the_policy() {
     );
     let policy = std::fs::read_to_string(out.join("trial_001/policy.json")).unwrap();
     assert!(
-        policy.contains("\"type\": \"RbfPolicy\"") && policy.contains("\"weights\""),
+        policy.contains("\"type\":\"RbfPolicy\"") && policy.contains("\"weights\""),
         "{}",
         &policy[..200]
     );
