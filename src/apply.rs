@@ -33,6 +33,10 @@ pub struct ApplyOptions {
     /// --set`: `rollout.noise_std=0` replays without measurement noise,
     /// `rollout.x0_var=0.0025` from a wider initial-state spread.
     pub set: Vec<String>,
+    /// `--x0-std`: the initial state's std, one value for the positions and angles
+    /// or one per state (see [`crate::episodes::x0_std_per_state`]); none: the
+    /// config's `rollout.x0_var`.
+    pub x0_std: Option<Vec<f64>>,
 }
 
 /// The outcome of `apply`, printed as its JSON line.
@@ -48,6 +52,8 @@ pub struct ApplyReport {
     pub seed: u64,
     /// The `--set` overrides the episodes ran with (empty: the run's own settings).
     pub set: Vec<String>,
+    /// The initial state's std per state that `--x0-std` set (none: `rollout.x0_var`).
+    pub x0_std: Option<Vec<f64>>,
     /// The reporting cost of each episode (summed over its time steps).
     pub costs: Vec<f64>,
     /// Whether each episode met the success criterion.
@@ -151,6 +157,11 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
     let x_mean = cfg.rollout.mean(&plant.rest_state());
     let seed = opts.seed.unwrap_or(cfg.seed);
+    let x0_std = opts
+        .x0_std
+        .as_deref()
+        .map(|given| crate::episodes::x0_std_per_state(given, &spec, cfg.rollout.x0_var))
+        .transpose()?;
     let episodes = Episodes {
         x_mean: &x_mean,
         settings: &cfg.rollout,
@@ -158,6 +169,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
         seed,
         success: &cfg.success,
         report_cost: Some(cfg.report_cost.as_ref()),
+        x0_std: x0_std.as_deref(),
     }
     .run(plant.as_mut(), policy.as_ref(), opts.episodes)?;
     let costs: Vec<f64> = episodes.iter().map(|e| e.cost).collect();
@@ -168,6 +180,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
         trial,
         plant: opts.plant.as_ref().map(|p| p.display().to_string()),
         set: opts.set.clone(),
+        x0_std,
         seed,
         success_rate: successes.iter().filter(|&&s| s).count() as f64 / successes.len() as f64,
         median_cost: percentile(&costs, 50.0).unwrap_or(f64::NAN),

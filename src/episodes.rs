@@ -2,9 +2,11 @@
 //! `ebpilco apply` scores a learned policy and `ebpilco plan --episodes` a plan's
 //! feedback law.
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use ebpilco_api::rollout::{closed_loop, sample_x0};
 use ebpilco_api::{Cost, Plant, Policy, RolloutSettings};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
 
 use crate::runner::trial_rng;
 use crate::success::SuccessCriterion;
@@ -37,6 +39,9 @@ pub struct Episodes<'a> {
     pub success: &'a SuccessCriterion,
     /// The cost episodes are scored with (none: their cost is NaN).
     pub report_cost: Option<&'a dyn Cost>,
+    /// Per-state std of the initial state, in place of `settings.x0_var` (a
+    /// robustness study's wider spread; none: the settings').
+    pub x0_std: Option<&'a [f64]>,
 }
 
 impl Episodes<'_> {
@@ -47,7 +52,10 @@ impl Episodes<'_> {
         (0..count)
             .map(|episode| {
                 let mut rng = trial_rng(self.seed, episode);
-                let x0 = sample_x0(self.x_mean, self.settings.x0_var, &mut rng)?;
+                let x0 = match self.x0_std {
+                    Some(std) => sample_x0_per_state(self.x_mean, std, &mut rng)?,
+                    None => sample_x0(self.x_mean, self.settings.x0_var, &mut rng)?,
+                };
                 let rollout = closed_loop(
                     plant,
                     &x0,
@@ -68,5 +76,53 @@ impl Episodes<'_> {
                 })
             })
             .collect()
+    }
+}
+
+/// Draws `x0_i ~ N(mean_i, std_i²)`, one draw per state in order (as
+/// [`sample_x0`] does, so equal stds give its draws).
+fn sample_x0_per_state(mean: &[f64], std: &[f64], rng: &mut impl Rng) -> Result<Vec<f64>> {
+    if std.len() != mean.len() {
+        bail!(
+            "the initial-state std has {} entries for {} states",
+            std.len(),
+            mean.len()
+        );
+    }
+    mean.iter()
+        .zip(std)
+        .map(|(&m, &s)| {
+            let normal = Normal::new(0.0, s).with_context(|| format!("initial-state std {s}"))?;
+            Ok(m + normal.sample(rng))
+        })
+        .collect()
+}
+
+/// The per-state initial std that `--x0-std` asks for: one value per state, or a
+/// single value for the generalised positions (the angles included), the
+/// velocities keeping `x0_var`'s std (a plant that names no position–velocity pairs
+/// takes the value for every state). Each value must be finite and ≥ 0.
+pub fn x0_std_per_state(given: &[f64], spec: &ebpilco_api::SystemSpec, x0_var: f64) -> Result<Vec<f64>> {
+    if let Some(bad) = given.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+        bail!("--x0-std: {bad} is not a finite std ≥ 0");
+    }
+    let nx = spec.state_dim();
+    match given {
+        [one] if nx != 1 => {
+            if spec.position_velocity.is_empty() {
+                return Ok(vec![*one; nx]);
+            }
+            let mut std = vec![x0_var.sqrt(); nx];
+            for pv in &spec.position_velocity {
+                std[pv.position] = *one;
+            }
+            Ok(std)
+        }
+        all if all.len() == nx => Ok(all.to_vec()),
+        other => bail!(
+            "--x0-std: {} values for the {nx} states {:?}; give one (for the positions and angles) or one per state",
+            other.len(),
+            spec.state_names
+        ),
     }
 }

@@ -204,6 +204,11 @@ enum Command {
         /// measurement noise, `rollout.x0_var=0.0025` from a wider initial spread.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Initial-state std for the episodes instead of `rollout.x0_var`: one value
+        /// for the positions and angles (the velocities keep the config's spread), or
+        /// a comma list with one value per state.
+        #[arg(long, value_delimiter = ',', value_name = "STD")]
+        x0_std: Option<Vec<f64>>,
     },
     /// Run the config's trajectory optimiser once from the initial-state mean, on its
     /// model or on the plant itself; optionally run the plan's feedback law on the plant.
@@ -481,6 +486,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             trial,
             set,
+            x0_std,
         } => apply_policy(ApplyOptions {
             run_dir,
             plant,
@@ -488,6 +494,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             trial,
             set,
+            x0_std,
         }),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
@@ -558,6 +565,9 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
     );
     if !r.set.is_empty() {
         println!("with --set {}", r.set.join(" --set "));
+    }
+    if let Some(std) = &r.x0_std {
+        println!("initial-state std per state: {std:?}");
     }
     // One column per success condition: its worst deviation in the window over its
     // tolerance, so a failed episode shows which condition failed and by how much.

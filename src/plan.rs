@@ -158,6 +158,7 @@ pub fn plan(mut cfg: PlanTables, opts: &PlanOptions) -> Result<Option<EpisodeRep
         seed,
         success,
         report_cost: cfg.report_cost.as_deref(),
+        x0_std: None,
     }
     .run(plant.as_mut(), &policy, opts.episodes)?;
     let successes = episodes.iter().filter(|e| e.success).count();

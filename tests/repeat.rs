@@ -425,6 +425,34 @@ fn apply_replays_a_learned_policy_on_its_own_and_the_rapier_plant() {
             .all(|c| c.as_f64() != Some(costs[0])),
         "{own}"
     );
+    // --x0-std: the config's own spread given per state draws the same episodes;
+    // one value widens the positions and angles only.
+    let per_state = report(&ok(&ebpilco(&[
+        "apply",
+        s(&run),
+        "--episodes",
+        "5",
+        "--x0-std",
+        "0.01,0.01,0.01,0.01",
+    ])));
+    assert_eq!(per_state["costs"], r["costs"]);
+    let wide = report(&ok(&ebpilco(&[
+        "apply",
+        s(&run),
+        "--episodes",
+        "5",
+        "--x0-std",
+        "0.1",
+    ])));
+    assert_eq!(wide["x0_std"], serde_json::json!([0.1, 0.01, 0.1, 0.01]));
+    assert_ne!(wide["costs"], r["costs"], "{wide}");
+    for (arg, said) in [
+        ("0.1,0.2", "--x0-std: 2 values for the 4 states"),
+        ("-0.1", "-0.1 is not a finite std"),
+    ] {
+        let err = stderr(&ebpilco(&["apply", s(&run), &format!("--x0-std={arg}")]));
+        assert!(err.contains(said), "{arg}: {err}");
+    }
     let bad = ebpilco(&["apply", s(&run), "--set", "rollout.nosie_std=0"]);
     assert!(!bad.status.success());
     assert!(stderr(&bad).contains("nosie_std"), "{}", stderr(&bad));
