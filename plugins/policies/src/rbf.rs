@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use ebpilco_api::squash::squash_with_derivatives;
+use ebpilco_api::squash::Squashing;
 use ebpilco_api::{
     Bounds, Demonstrations, Dropout, Error, Observer, PluginInfo, Policy, PretrainMethod, PretrainReport,
     Result, SystemSpec, Tape, register_plugin,
@@ -23,9 +23,7 @@ const MAX_SQUASHED_FRACTION: f64 = 0.995;
 /// The pre-squash value `a` with `s(a) = u` (the paper's `u_max atanh(u/u_max)` for
 /// symmetric bounds), `u` pulled inside [`MAX_SQUASHED_FRACTION`] of the half-range.
 fn unsquash_target(u: f64, b: &Bounds) -> f64 {
-    let (c, h) = (0.5 * (b.lower + b.upper), 0.5 * (b.upper - b.lower));
-    let r = ((u - c) / h).clamp(-MAX_SQUASHED_FRACTION, MAX_SQUASHED_FRACTION);
-    c + h * r.atanh()
+    Squashing::from_bounds(b).inverse_within(u, MAX_SQUASHED_FRACTION)
 }
 
 /// `u = s(Σ_i w_i D_i φ_i(z))` with `φ_i(z) = exp(−Σ_d (z_d − c_id)²/ℓ_d²)` (no ½, as
@@ -402,7 +400,7 @@ impl Policy for RbfPolicy {
         let mut phi = vec![0.0; self.basis];
         Self::forward_one(p, x, &mut z, &mut phi, None, u);
         for (uk, b) in u.iter_mut().zip(&p.bounds) {
-            *uk = squash_with_derivatives(*uk, b).0;
+            *uk = Squashing::from_bounds(b).value(*uk);
         }
         Ok(())
     }
@@ -588,7 +586,7 @@ impl Policy for RbfPolicy {
         run_forward(p, b, t);
         for q in 0..m {
             for k in 0..nu {
-                let (s, ds, _) = squash_with_derivatives(t.a[k * cap + q], &p.bounds[k]);
+                let (s, ds, _) = Squashing::from_bounds(&p.bounds[k]).derivatives(t.a[k * cap + q]);
                 u[q * nu + k] = s;
                 t.slope[k * cap + q] = ds;
             }

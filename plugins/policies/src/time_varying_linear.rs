@@ -1,6 +1,6 @@
 //! The time-varying linear controller of an iLQR plan.
 
-use ebpilco_api::squash::squash_with_derivatives;
+use ebpilco_api::squash::Squashing;
 use ebpilco_api::{Bounds, Dropout, Error, Plan, PluginInfo, Policy, Result, Tape, register_plugin};
 use serde::{Deserialize, Serialize};
 
@@ -149,7 +149,7 @@ impl TimeVaryingLinear {
     /// The applied input for raw input `v` and its derivative `∂u/∂v`.
     fn output(&self, v: f64, b: &Bounds) -> (f64, f64) {
         if self.squash {
-            let (s, ds, _) = squash_with_derivatives(v, b);
+            let (s, ds, _) = Squashing::from_bounds(b).derivatives(v);
             (s, ds)
         } else if v < b.lower || v > b.upper {
             (b.clamp(v), 0.0)
