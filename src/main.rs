@@ -139,7 +139,7 @@ enum Command {
         #[arg(long)]
         name: Option<String>,
         /// What each finished seed's folder keeps: `all`, or `final` — config,
-        /// summary, log, every trial's metrics and trajectory, the final trial's
+        /// summary, log, the plant's file copies, the final trial's trajectory,
         /// policy and model; no resume state (the seed re-runs to regenerate it).
         /// `final` also compacts seeds finished earlier.
         #[arg(long, value_enum, default_value_t = Keep::All)]
@@ -328,14 +328,9 @@ enum BenchCommand {
 /// any Unix tool instead of panicking on a closed stdout.
 #[cfg(unix)]
 fn quiet_on_broken_pipe() {
-    unsafe extern "C" {
-        fn signal(signum: i32, handler: usize) -> usize;
-    }
-    const SIGPIPE: i32 = 13;
-    const SIG_DFL: usize = 0;
     // SAFETY: setting a signal's disposition to its default is always sound.
     unsafe {
-        signal(SIGPIPE, SIG_DFL);
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

@@ -288,3 +288,33 @@ fn run_log_every_prints_solver_progress_to_stderr() {
     assert!(text.contains("ilqr") && text.contains("iteration 50 "), "{text}");
     assert!(text.contains("lbfgs GP"), "{text}");
 }
+
+/// Output into a pipe whose reader has gone (`ebpilco simulate ... | head -1`) ends
+/// the process quietly by SIGPIPE, as any Unix tool, never with a panic.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_output_quietly() {
+    use std::io::Read as _;
+    use std::os::unix::process::ExitStatusExt as _;
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    // 100 000 steps: megabytes of CSV, far beyond a pipe's buffer.
+    let inputs = write(dir.path(), "u.csv", &format!("u\n{}", "0.5\n".repeat(100_000)));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ebpilco"))
+        .args(["simulate", "models/cartpole/simulate.toml", "--inputs"])
+        .arg(&inputs)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 64];
+    stdout.read_exact(&mut first).unwrap();
+    drop(stdout);
+    let mut err = String::new();
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    let status = child.wait().unwrap();
+    assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
+    assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}: {err}");
+}
