@@ -656,3 +656,80 @@ fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
     let second = json(&out.join("short/seed2/summary.json"));
     assert_eq!(second["trials"].as_array().unwrap().len(), 3);
 }
+
+/// The committed run folders are what the docs' numbers come from: `aggregate` on
+/// them (as the docs' commands run it) reproduces every committed summary, and the
+/// README's results tables are those summaries' numbers.
+#[test]
+fn committed_aggregates_and_the_readme_tables_regenerate() {
+    let root = Path::new(ROOT);
+    let tmp = tempfile::tempdir().unwrap();
+    let pretraining: Vec<String> = (1..=10)
+        .map(|seed| format!("models/cartpole/results/repeat/eb-mc-pilco/seed{seed}"))
+        .chain([
+            "models/cartpole/results/repeat/eb-mc-pilco-mse".to_string(),
+            "models/cartpole/results/repeat/eb-mc-pilco-nopretrain".to_string(),
+        ])
+        .collect();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["models/cartpole/results/repeat".into()],
+            "models/cartpole/results/repeat",
+        ),
+        (pretraining, "models/cartpole/results/pretraining"),
+        (
+            vec!["models/cartpole/results/variants".into()],
+            "models/cartpole/results/variants",
+        ),
+        (vec!["models/pendubot/results".into()], "models/pendubot/results"),
+    ];
+    for (k, (inputs, committed)) in cases.iter().enumerate() {
+        let out = tmp.path().join(format!("case{k}"));
+        let mut args = vec!["aggregate"];
+        args.extend(inputs.iter().map(String::as_str));
+        args.extend(["--out", s(&out)]);
+        ok(&ebpilco(&args));
+        let committed = root.join(committed);
+        // (assert! rather than assert_eq!: the summaries run to hundreds of KB)
+        assert!(
+            json(&out.join("summary.json")) == json(&committed.join("summary.json")),
+            "{}: `ebpilco aggregate` on the committed runs gives another summary.json",
+            committed.display()
+        );
+        let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+        assert!(
+            md == std::fs::read_to_string(committed.join("summary.md")).unwrap(),
+            "{}: `ebpilco aggregate` gives another summary.md:\n{md}",
+            committed.display()
+        );
+    }
+
+    // README rows `| label | k of n | x |` from the summaries' time-to-solve tables.
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let row = |summary: &str, method: &str| -> Vec<String> {
+        let md = std::fs::read_to_string(root.join(summary).join("summary.md")).unwrap();
+        let line = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {method} |")))
+            .unwrap_or_else(|| panic!("{summary}: no row for {method}"));
+        line.split('|').map(|c| c.trim().to_string()).collect()
+    };
+    for (label, method) in [
+        ("EB-MC-PILCO", "eb-mc-pilco"),
+        ("MC-PILCO", "mc-pilco"),
+        ("GP-iLQR", "gp-ilqr"),
+    ] {
+        let cells = row("models/cartpole/results/repeat", method);
+        let expected = format!("| {label} | {} | {} s |", cells[3].replace('/', " of "), cells[5]);
+        assert!(readme.contains(&expected), "README lacks `{expected}`");
+    }
+    for (label, method) in [
+        ("none", "eb-mc-pilco-nopretrain"),
+        ("mse", "eb-mc-pilco-mse"),
+        ("bayesian", "eb-mc-pilco"),
+    ] {
+        let cells = row("models/cartpole/results/pretraining", method);
+        let expected = format!("| {label} | {} | {} |", cells[3].replace('/', " of "), cells[11]);
+        assert!(readme.contains(&expected), "README lacks `{expected}`");
+    }
+}
