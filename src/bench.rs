@@ -302,17 +302,15 @@ pub fn step_report(
                 let mut grad = vec![0.0; theta.len()];
                 let timing = time_repeats(repeats, || {
                     pool.install(|| {
-                        step.value_and_gradient(
-                            &model,
-                            &policy,
-                            cost.as_ref(),
-                            &[0.0; 4],
-                            1e-4,
-                            0.25,
-                            &mut rng,
-                            &mut grad,
-                        )
-                        .expect("step");
+                        let sim = ebpilco_mcpilco::Simulation {
+                            model: &model,
+                            policy: &policy,
+                            cost: cost.as_ref(),
+                            x0_mean: &[0.0; 4],
+                            x0_var: 1e-4,
+                        };
+                        step.value_and_gradient(&sim, 0.25, &mut rng, &mut grad)
+                            .expect("step");
                     });
                     adam.step(&mut theta, &grad);
                 });

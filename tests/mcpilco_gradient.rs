@@ -7,7 +7,7 @@ use ebpilco::api::observer::Silent;
 use ebpilco::api::testing::{rel_error, richardson};
 use ebpilco::api::{Cost, DynamicsModel, Plant, Policy};
 use ebpilco::gp::SpeedIntegrationGp;
-use ebpilco::mcpilco::ParticleRollout;
+use ebpilco::mcpilco::{ParticleRollout, Simulation};
 use ebpilco::plants::CartPoleOde;
 use ebpilco::policies::RbfPolicy;
 use rand::SeedableRng;
@@ -45,7 +45,17 @@ fn gradient_error(
     let j = |policy: &RbfPolicy, rollout: &mut ParticleRollout| {
         let mut rng = ChaCha8Rng::seed_from_u64(17);
         rollout
-            .forward(model, policy, cost, x0, 1e-4, dropout, &mut rng)
+            .forward(
+                &Simulation {
+                    model,
+                    policy,
+                    cost,
+                    x0_mean: x0,
+                    x0_var: 1e-4,
+                },
+                dropout,
+                &mut rng,
+            )
             .unwrap()
             .0
     };

@@ -6,7 +6,7 @@
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
 use ebpilco::gp::SpeedIntegrationGp;
-use ebpilco::mcpilco::{McPilco, OptimizationReport};
+use ebpilco::mcpilco::{McPilco, OptimizationReport, Task};
 use ebpilco::plants::CartPoleOde;
 use ebpilco::policies::RbfPolicy;
 use rand::SeedableRng;
@@ -56,12 +56,14 @@ fn optimize(
     let report = settings
         .optimize(
             &mut policy,
-            model,
-            cost,
-            spec,
-            &[0.0; 4],
-            1e-4,
-            30,
+            &Task {
+                model,
+                cost,
+                spec,
+                x0_mean: &[0.0; 4],
+                x0_var: 1e-4,
+                steps: 30,
+            },
             true,
             &mut ChaCha8Rng::seed_from_u64(11),
             &mut Silent,

@@ -14,7 +14,7 @@ mod parallel;
 mod rollout;
 mod stage;
 
-pub use optimizer::{McPilco, OptimizationReport};
+pub use optimizer::{McPilco, OptimizationReport, Task};
 pub use parallel::ParallelStep;
-pub use rollout::ParticleRollout;
+pub use rollout::{ParticleRollout, Simulation};
 pub use stage::McPilcoTrials;

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::parallel::ParallelStep;
+use crate::rollout::Simulation;
 
 /// Settings of MC-PILCO's policy optimisation (the reference's defaults).
 ///
@@ -115,6 +116,25 @@ impl Default for McPilco {
     }
 }
 
+/// What a policy optimisation works on: the model, the cost, the plant's
+/// interface, the initial-state distribution `N(x0_mean, x0_var·I)` and the number
+/// of simulated steps.
+#[derive(Clone, Copy)]
+pub struct Task<'a> {
+    /// The dynamics the particles follow.
+    pub model: &'a dyn DynamicsModel,
+    /// The cost of each step.
+    pub cost: &'a dyn Cost,
+    /// The plant's interface (for re-initialising the policy).
+    pub spec: &'a SystemSpec,
+    /// Mean of the initial state.
+    pub x0_mean: &'a [f64],
+    /// Variance of each initial-state entry.
+    pub x0_var: f64,
+    /// Simulated steps per particle.
+    pub steps: usize,
+}
+
 /// What one policy optimisation did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct OptimizationReport {
@@ -205,19 +225,14 @@ impl McPilco {
     }
 
     /// One forward pass with up to [`NAN_RETRIES`] fresh draws until the cost is finite.
-    #[allow(clippy::too_many_arguments)]
     fn finite_forward(
         rollout: &mut ParallelStep,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
+        sim: &Simulation,
         p: f64,
         rng: &mut ChaCha8Rng,
     ) -> Result<Option<(f64, f64)>> {
         for _ in 0..NAN_RETRIES {
-            let (j, s) = rollout.value(model, policy, cost, x0_mean, x0_var, p, rng)?;
+            let (j, s) = rollout.value(sim, p, rng)?;
             if j.is_finite() {
                 return Ok(Some((j, s)));
             }
@@ -226,20 +241,15 @@ impl McPilco {
     }
 
     /// Forward and backward with up to [`NAN_RETRIES`] fresh draws until the cost is finite.
-    #[allow(clippy::too_many_arguments)]
     fn finite_value_and_gradient(
         rollout: &mut ParallelStep,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
+        sim: &Simulation,
         p: f64,
         rng: &mut ChaCha8Rng,
         grad: &mut [f64],
     ) -> Result<Option<(f64, f64)>> {
         for _ in 0..NAN_RETRIES {
-            let (j, s) = rollout.value_and_gradient(model, policy, cost, x0_mean, x0_var, p, rng, grad)?;
+            let (j, s) = rollout.value_and_gradient(sim, p, rng, grad)?;
             if j.is_finite() && grad.iter().all(|g| g.is_finite()) {
                 return Ok(Some((j, s)));
             }
@@ -247,22 +257,24 @@ impl McPilco {
         Ok(None)
     }
 
-    /// Optimises `policy` (initialised) on `model` for `steps` states from
-    /// `x0 ~ N(x0_mean, x0_var·I)` under `cost`; `first` selects `first_steps`.
-    #[allow(clippy::too_many_arguments)]
+    /// Optimises `policy` (initialised) on `task`'s model for its `steps` states
+    /// from `x0 ~ N(x0_mean, x0_var·I)` under its cost; `first` selects `first_steps`.
     pub fn optimize(
         &self,
         policy: &mut dyn Policy,
-        model: &dyn DynamicsModel,
-        cost: &dyn Cost,
-        spec: &SystemSpec,
-        x0_mean: &[f64],
-        x0_var: f64,
-        horizon_steps: usize,
+        task: &Task,
         first: bool,
         rng: &mut ChaCha8Rng,
         observer: &mut dyn Observer,
     ) -> Result<OptimizationReport> {
+        let Task {
+            model,
+            cost,
+            spec,
+            x0_mean,
+            x0_var,
+            steps: horizon_steps,
+        } = *task;
         self.check()?;
         let budget = if first { self.first_steps } else { self.steps };
         let mut rollout = ParallelStep::new(model, &*policy, self.particles, horizon_steps, self.blocks)?;
@@ -276,16 +288,14 @@ impl McPilco {
         // The reference's initial cost (it uses the trial's dropout despite its name).
         let mut c_prev = f64::NAN;
         for _ in 0..NAN_RETRIES {
-            if let Some((j, _)) = Self::finite_forward(
-                &mut rollout,
+            let sim = Simulation {
                 model,
-                &*policy,
+                policy: &*policy,
                 cost,
                 x0_mean,
                 x0_var,
-                self.dropout,
-                rng,
-            )? {
+            };
+            if let Some((j, _)) = Self::finite_forward(&mut rollout, &sim, self.dropout, rng)? {
                 c_prev = j;
                 break;
             }
@@ -311,17 +321,14 @@ impl McPilco {
         let mut best_theta = theta.clone();
         let mut k = 0;
         while k < budget {
-            let Some((j, spread)) = Self::finite_value_and_gradient(
-                &mut rollout,
+            let sim = Simulation {
                 model,
-                &*policy,
+                policy: &*policy,
                 cost,
                 x0_mean,
                 x0_var,
-                p,
-                rng,
-                &mut grad,
-            )?
+            };
+            let Some((j, spread)) = Self::finite_value_and_gradient(&mut rollout, &sim, p, rng, &mut grad)?
             else {
                 // NaN after every retry: re-initialise and start the schedule over (the
                 // reference keeps E2 and the previous cost).

@@ -2,12 +2,12 @@
 //! with its own buffers and random stream, run on rayon's pool, and their costs and
 //! gradients combined with weights `m_block / M`.
 
-use ebpilco_api::{Cost, DynamicsModel, Policy, Result};
+use ebpilco_api::{DynamicsModel, Policy, Result};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::rollout::ParticleRollout;
+use crate::rollout::{ParticleRollout, Simulation};
 
 /// `blocks` particle rollouts that together hold `particles` particles.
 pub struct ParallelStep {
@@ -57,44 +57,24 @@ impl ParallelStep {
     }
 
     /// Forward only: `(J, Σ_t std)` with fresh draws (each block's stream seeded from `rng`).
-    #[allow(clippy::too_many_arguments)]
-    pub fn value(
-        &mut self,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
-        p_dropout: f64,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<(f64, f64)> {
-        self.run(model, policy, cost, x0_mean, x0_var, p_dropout, rng, None)
+    pub fn value(&mut self, sim: &Simulation, p_dropout: f64, rng: &mut ChaCha8Rng) -> Result<(f64, f64)> {
+        self.run(sim, p_dropout, rng, None)
     }
 
     /// Forward and backward: returns `(J, Σ_t std)` and writes `∂J/∂θ` into `grad`.
-    #[allow(clippy::too_many_arguments)]
     pub fn value_and_gradient(
         &mut self,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
+        sim: &Simulation,
         p_dropout: f64,
         rng: &mut ChaCha8Rng,
         grad: &mut [f64],
     ) -> Result<(f64, f64)> {
-        self.run(model, policy, cost, x0_mean, x0_var, p_dropout, rng, Some(grad))
+        self.run(sim, p_dropout, rng, Some(grad))
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn run(
         &mut self,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
+        sim: &Simulation,
         p_dropout: f64,
         rng: &mut ChaCha8Rng,
         grad: Option<&mut [f64]>,
@@ -104,10 +84,10 @@ impl ParallelStep {
         let one = |(block, seed): (&mut (ParticleRollout, Vec<f64>, f64), u64)| -> Result<(f64, f64)> {
             let (rollout, g, _) = block;
             let mut r = ChaCha8Rng::seed_from_u64(seed);
-            let out = rollout.forward(model, policy, cost, x0_mean, x0_var, p_dropout, &mut r)?;
+            let out = rollout.forward(sim, p_dropout, &mut r)?;
             if with_grad {
                 g.iter_mut().for_each(|v| *v = 0.0);
-                rollout.backward(model, policy, cost, g)?;
+                rollout.backward(sim.model, sim.policy, sim.cost, g)?;
             }
             Ok(out)
         };

@@ -8,6 +8,22 @@ use rand_distr::{Distribution, StandardNormal};
 /// through the square root, whose derivative would blow up).
 const VAR_FLOOR: f64 = 1e-16;
 
+/// What the particles are simulated on: the model, the policy acting, the cost of
+/// each step, and the initial-state distribution `N(x0_mean, x0_var·I)`.
+#[derive(Clone, Copy)]
+pub struct Simulation<'a> {
+    /// The dynamics the particles follow.
+    pub model: &'a dyn DynamicsModel,
+    /// The policy acting on each particle.
+    pub policy: &'a dyn Policy,
+    /// The cost of each step.
+    pub cost: &'a dyn Cost,
+    /// Mean of the initial state.
+    pub x0_mean: &'a [f64],
+    /// Variance of each initial-state entry.
+    pub x0_var: f64,
+}
+
 /// Buffers for `M` particles over `T` steps, reused across optimisation steps: the
 /// model's and the policy's tapes per step, the states, inputs, noise draws and
 /// predictions. Nothing is allocated per particle or per step after [`Self::new`].
@@ -128,20 +144,17 @@ impl ParticleRollout {
         self.m
     }
 
-    /// Simulates the particles from `x0 ~ N(x0_mean, x0_var·I)` with fresh noise from
+    /// Simulates the particles of `sim` from `x0 ~ N(x0_mean, x0_var·I)` with fresh noise from
     /// `rng`, policy dropout `p_dropout`, and returns the cost estimate
     /// `J = Σ_t mean_particles c(x_t, u_t)` and `Σ_t std_particles c(x_t, u_t)`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn forward(
-        &mut self,
-        model: &dyn DynamicsModel,
-        policy: &dyn Policy,
-        cost: &dyn Cost,
-        x0_mean: &[f64],
-        x0_var: f64,
-        p_dropout: f64,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<(f64, f64)> {
+    pub fn forward(&mut self, sim: &Simulation, p_dropout: f64, rng: &mut ChaCha8Rng) -> Result<(f64, f64)> {
+        let Simulation {
+            model,
+            policy,
+            cost,
+            x0_mean,
+            x0_var,
+        } = *sim;
         let (m, nx) = (self.m, self.nx);
         let x0_std = x0_var.sqrt();
         for p in 0..m {

@@ -8,7 +8,7 @@ use ebpilco_api::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::optimizer::{McPilco, is_zero};
+use crate::optimizer::{McPilco, Task, is_zero};
 
 /// Each trial: fit the model on all data, optimise the experiment's policy by
 /// MC-PILCO on it (the first trial of the stage with `first_steps`, later ones with
@@ -99,18 +99,17 @@ impl Stage for McPilcoTrials {
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
         let particle_steps = ctx.steps + (self.particle_margin / ctx.spec.dt).round() as usize;
-        let report = self.optimizer.optimize(
-            policy.as_mut(),
-            &*model,
-            self.cost.as_ref(),
-            ctx.spec,
-            &x_mean,
-            ctx.rollout.x0_var,
-            particle_steps,
-            self.done == 0,
-            ctx.rng,
-            ctx.observer,
-        )?;
+        let task = Task {
+            model: &*model,
+            cost: self.cost.as_ref(),
+            spec: ctx.spec,
+            x0_mean: &x_mean,
+            x0_var: ctx.rollout.x0_var,
+            steps: particle_steps,
+        };
+        let report =
+            self.optimizer
+                .optimize(policy.as_mut(), &task, self.done == 0, ctx.rng, ctx.observer)?;
         let optimize_seconds = start.elapsed().as_secs_f64();
 
         let start = Instant::now();
