@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 
 use ebpilco_api::model::{FitReport, Linearization, batch_rows};
 use ebpilco_api::observer::Recorder;
-use ebpilco_api::testing::check_dynamics_model;
+use ebpilco_api::testing::{check_dynamics_model, check_trajectory_optimizer};
 use ebpilco_api::{
     Bounds, Cost, CostExpansion, DynamicsModel, Error, Observer, Result, SystemSpec, Tape,
     TrajectoryOptimizer, Transitions,
@@ -287,6 +287,22 @@ fn the_test_model_keeps_the_model_contract() {
         (vec![-1.0, 0.2], vec![2.9]),
     ];
     check_dynamics_model(&Pendulum::new(), &points);
+}
+
+/// iLQR keeps the trajectory-optimiser contract on the nonlinear pendulum, with its
+/// squashing and without (then the applied inputs are the raw ones and the
+/// pendulum's own saturation limits the torque).
+#[test]
+fn ilqr_keeps_the_trajectory_optimizer_contract() {
+    let (model, cost) = (Pendulum::new(), swing_up_cost());
+    for squash in [true, false] {
+        let ilqr = Ilqr {
+            squash,
+            ..Ilqr::default()
+        };
+        let plan = check_trajectory_optimizer(&ilqr, &model, &cost, &[0.0, 0.0], 60);
+        assert!(plan.cost() < plan.cost_history[0], "squash {squash}: no descent");
+    }
 }
 
 #[test]

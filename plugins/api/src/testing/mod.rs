@@ -16,6 +16,7 @@ mod numeric;
 mod objective;
 mod plant;
 mod policy;
+mod trajectory;
 
 pub use cost::check_cost;
 pub use model::check_dynamics_model;
@@ -23,3 +24,4 @@ pub use numeric::{rel_error, richardson};
 pub use objective::check_objective;
 pub use plant::check_plant;
 pub use policy::check_policy;
+pub use trajectory::check_trajectory_optimizer;
