@@ -180,17 +180,17 @@ fn write_plan(plan: &ebpilco_api::Plan, spec: &ebpilco_api::SystemSpec, out: &Pa
     let mut header = vec!["t".to_string()];
     header.extend(spec.state_names.iter().cloned());
     header.extend(spec.input_names.iter().cloned());
-    let mut csv = header.join(",") + "\n";
-    for (t, x) in plan.states.iter().enumerate() {
-        let mut cells: Vec<String> = vec![format!("{}", time(t))];
-        cells.extend(x.iter().map(|v| v.to_string()));
-        match plan.inputs.get(t) {
-            Some(u) => cells.extend(u.iter().map(|v| v.to_string())),
-            None => cells.extend(std::iter::repeat_n(String::new(), spec.input_dim())),
-        }
-        csv.push_str(&(cells.join(",") + "\n"));
-    }
-    write_atomic(out, csv.as_bytes())?;
+    // The final state has no input: blank cells.
+    let blank = vec![f64::NAN; spec.input_dim()];
+    let rows = (0..plan.states.len())
+        .map(|t| {
+            let mut row = vec![time(t)];
+            row.extend(&plan.states[t]);
+            row.extend(plan.inputs.get(t).unwrap_or(&blank));
+            row
+        })
+        .collect();
+    write_atomic(out, Table { header, rows }.to_csv().as_bytes())?;
     let mut gheader = vec!["t".to_string()];
     for u in &spec.input_names {
         gheader.push(format!("k_{u}"));

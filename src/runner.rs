@@ -429,37 +429,24 @@ fn read_summary(path: &Path) -> Option<Summary> {
     serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
-/// `t, <states>, measured_<states>, <inputs>`; the last row has no inputs.
+/// `t, <states>, measured_<states>, <inputs>`; the last row has no inputs (blank).
 fn trajectory_csv(spec: &SystemSpec, r: &Rollout) -> String {
     let mut header = vec!["t".to_string()];
     header.extend(spec.state_names.iter().cloned());
     header.extend(spec.state_names.iter().map(|s| format!("measured_{s}")));
     header.extend(spec.input_names.iter().cloned());
+    let blank = vec![f64::NAN; spec.input_dim()];
     let rows: Vec<Vec<f64>> = (0..r.true_states.len())
         .map(|t| {
             let time = (t as f64 * spec.dt * 1e9).round() / 1e9;
             let mut row = vec![time];
             row.extend(&r.true_states[t]);
             row.extend(&r.measured[t]);
-            if let Some(u) = r.inputs.get(t) {
-                row.extend(u);
-            }
+            row.extend(r.inputs.get(t).unwrap_or(&blank));
             row
         })
         .collect();
-    let mut text = Table {
-        header,
-        rows: rows.clone(),
-    }
-    .to_csv();
-    // The final state has no input: leave those cells empty.
-    if r.inputs.len() < r.true_states.len() {
-        let blanks = ",".repeat(spec.input_dim());
-        if let Some(stripped) = text.strip_suffix('\n') {
-            text = format!("{stripped}{blanks}\n");
-        }
-    }
-    text
+    Table { header, rows }.to_csv()
 }
 
 /// Wall-clock seconds since `start`.

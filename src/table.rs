@@ -1,5 +1,9 @@
-//! Numeric CSV tables: a header of column names, then one row of numbers per line.
+//! Numeric CSV tables: a header of column names, then one row of numbers per line —
+//! the one CSV layer of the crate (simulate, model, plan and run outputs, the inputs
+//! and transitions a user gives, the trajectories `compare` reads back).
 //!
+//! A blank cell stands for a missing value: written for NaN, read back as NaN where
+//! the reader allows blanks (a trajectory's final state has no input).
 //! Every error names the file, the line and, where it applies, the column.
 
 use std::fmt::Write as _;
@@ -17,12 +21,14 @@ pub struct CsvError {
     pub message: String,
 }
 
-/// A numeric table: column names and rows of finite numbers.
+/// A numeric table: column names and rows of numbers (finite, or NaN for a blank
+/// cell).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     /// Column names, from the header line.
     pub header: Vec<String>,
-    /// One entry per data line, each with `header.len()` finite values.
+    /// One entry per data line, each with `header.len()` values: finite numbers, NaN
+    /// for a blank cell.
     pub rows: Vec<Vec<f64>>,
 }
 
@@ -33,9 +39,24 @@ impl Table {
         Self::parse_expecting(text, file, None)
     }
 
+    /// [`Self::parse`] that reads a blank cell as NaN (a missing value) instead of
+    /// refusing it.
+    pub fn parse_with_blanks(text: &str, file: &Path) -> Result<Self, CsvError> {
+        Self::parse_with(text, file, None, true)
+    }
+
     /// [`Self::parse`], and when `expected` is given, the header must be exactly those
     /// names in that order (checked before any data line).
     pub fn parse_expecting(text: &str, file: &Path, expected: Option<&[String]>) -> Result<Self, CsvError> {
+        Self::parse_with(text, file, expected, false)
+    }
+
+    fn parse_with(
+        text: &str,
+        file: &Path,
+        expected: Option<&[String]>,
+        blanks: bool,
+    ) -> Result<Self, CsvError> {
         let err = |line: Option<usize>, message: String| CsvError {
             file: file.to_path_buf(),
             line,
@@ -86,6 +107,10 @@ impl Table {
             }
             let mut row = Vec::with_capacity(fields.len());
             for (field, name) in fields.iter().zip(&header) {
+                if blanks && field.trim().is_empty() {
+                    row.push(f64::NAN);
+                    continue;
+                }
                 let v: f64 = field.trim().parse().map_err(|_| {
                     err(
                         Some(line),
@@ -110,13 +135,18 @@ impl Table {
         Self::parse(&read_text(path)?, path)
     }
 
+    /// Reads the CSV file at `path`, blank cells as NaN ([`Self::parse_with_blanks`]).
+    pub fn read_with_blanks(path: &Path) -> Result<Self, CsvError> {
+        Self::parse_with_blanks(&read_text(path)?, path)
+    }
+
     /// Reads a CSV file whose header must be exactly `expected` (in that order).
     pub fn read_with_header(path: &Path, expected: &[String]) -> Result<Self, CsvError> {
         Self::parse_expecting(&read_text(path)?, path, Some(expected))
     }
 
     /// The table as CSV text. Numbers are written in Rust's shortest round-trip form,
-    /// so reading the text back gives the same bits.
+    /// so reading the text back gives the same bits; NaN is written as a blank cell.
     pub fn to_csv(&self) -> String {
         let mut out = self.header.join(",");
         out.push('\n');
@@ -125,7 +155,9 @@ impl Table {
                 if i > 0 {
                     out.push(',');
                 }
-                let _ = write!(out, "{v}");
+                if !v.is_nan() {
+                    let _ = write!(out, "{v}");
+                }
             }
             out.push('\n');
         }
@@ -179,6 +211,23 @@ mod tests {
             rows: vec![vec![0.1, -1e-300], vec![std::f64::consts::PI, 3.0]],
         };
         assert_eq!(parse(&t.to_csv()).unwrap(), t);
+    }
+
+    /// NaN is written as a blank cell and read back as NaN where blanks are allowed;
+    /// elsewhere a blank cell is an error naming its line and column.
+    #[test]
+    fn blank_cells_are_missing_values() {
+        let t = Table {
+            header: vec!["t".into(), "x".into(), "u".into()],
+            rows: vec![vec![0.0, 1.5, 2.0], vec![0.05, 1.25, f64::NAN]],
+        };
+        let text = t.to_csv();
+        assert_eq!(text, "t,x,u\n0,1.5,2\n0.05,1.25,\n");
+        let back = Table::parse_with_blanks(&text, Path::new("in.csv")).unwrap();
+        assert_eq!(back.rows[0], t.rows[0]);
+        assert!(back.rows[1][2].is_nan() && back.rows[1][..2] == t.rows[1][..2]);
+        let err = parse(&text).unwrap_err().to_string();
+        assert_eq!(err, "in.csv:3: column `u`: \"\" is not a number");
     }
 
     #[test]

@@ -13,37 +13,7 @@ use crate::ExperimentConfig;
 use crate::prediction::{Particles, predict_particles};
 use crate::stats::discover::RunRecord;
 use crate::stats::percentile::percentile;
-
-/// `trajectory.csv` read back: its header and rows (blank cells as NaN).
-fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .with_context(|| format!("{}: empty", path.display()))?
-        .split(',')
-        .map(String::from)
-        .collect();
-    let mut rows = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let row = line
-            .split(',')
-            .map(|c| {
-                if c.is_empty() {
-                    Ok(f64::NAN)
-                } else {
-                    c.parse::<f64>()
-                }
-            })
-            .collect::<Result<Vec<f64>, _>>()
-            .with_context(|| format!("{}:{}: not a row of numbers", path.display(), i + 2))?;
-        if row.len() != header.len() {
-            bail!("{}:{}: expected {} columns", path.display(), i + 2, header.len());
-        }
-        rows.push(row);
-    }
-    Ok((header, rows))
-}
+use crate::table::Table;
 
 fn load<T: ?Sized>(path: &Path) -> Result<Box<T>>
 where
@@ -114,7 +84,7 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
     let spec = cfg.plant.spec();
     let model: Box<dyn DynamicsModel> = load(&model_file)?;
     let policy: Box<dyn Policy> = load(&policy_file)?;
-    let (header, rows) = read_csv(&trial.join("trajectory.csv"))?;
+    let Table { header, rows } = Table::read_with_blanks(&trial.join("trajectory.csv"))?;
     let col = |name: &str| -> Result<Vec<f64>> {
         let j = header
             .iter()
