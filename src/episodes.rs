@@ -3,10 +3,8 @@
 //! feedback law.
 
 use anyhow::{Context, Result, bail};
-use ebpilco_api::rollout::{closed_loop, sample_x0};
+use ebpilco_api::rollout::{closed_loop, sample_x0, sample_x0_per_state};
 use ebpilco_api::{Cost, Plant, Policy, RolloutSettings};
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
 
 use crate::runner::trial_rng;
 use crate::success::SuccessCriterion;
@@ -77,25 +75,6 @@ impl Episodes<'_> {
             })
             .collect()
     }
-}
-
-/// Draws `x0_i ~ N(mean_i, std_i²)`, one draw per state in order (as
-/// [`sample_x0`] does, so equal stds give its draws).
-fn sample_x0_per_state(mean: &[f64], std: &[f64], rng: &mut impl Rng) -> Result<Vec<f64>> {
-    if std.len() != mean.len() {
-        bail!(
-            "the initial-state std has {} entries for {} states",
-            std.len(),
-            mean.len()
-        );
-    }
-    mean.iter()
-        .zip(std)
-        .map(|(&m, &s)| {
-            let normal = Normal::new(0.0, s).with_context(|| format!("initial-state std {s}"))?;
-            Ok(m + normal.sample(rng))
-        })
-        .collect()
 }
 
 /// The per-state initial std that `--x0-std` asks for: one value per state, or a

@@ -77,9 +77,8 @@ struct Job {
 
 /// How a job ended.
 enum Outcome {
-    Done,
-    /// Finished, then compacted as `--keep` asked (what was removed).
-    Compacted(String),
+    /// Finished; a note for its line (what `--keep` compacted, or empty).
+    Done(String),
     Failed(String),
 }
 
@@ -99,11 +98,7 @@ fn complete_trials(dir: &Path, total: usize) -> usize {
 
 /// The number of trials the run's `summary.json` lists (0 if it has none).
 fn summary_trials(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
-        .and_then(|v| v["trials"].as_array().map(Vec::len))
-        .unwrap_or(0)
+    discover::read_run(dir).map_or(0, |run| run.trials.len())
 }
 
 /// The resolved document of `config` under `overrides`, as TOML text.
@@ -207,7 +202,8 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
     let mut failures = Vec::new();
     for job in &skipped {
         let note = match compact_if_asked(job, opts.keep) {
-            Ok(note) => format!("(already complete{note})"),
+            Ok(note) if note.is_empty() => "(already complete)".to_string(),
+            Ok(note) => format!("(already complete; {note})"),
             Err(e) => {
                 failures.push(format!("{} seed {}: {e:#}", job.stem, job.seed));
                 format!("(already complete; not compacted: {e:#})")
@@ -260,15 +256,14 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
         drop(tx);
         for (job, outcome) in rx {
             let outcome = match outcome {
-                Outcome::Done => match compact_if_asked(&job, opts.keep) {
-                    Ok(note) => Outcome::Compacted(note),
+                Outcome::Done(_) => match compact_if_asked(&job, opts.keep) {
+                    Ok(note) => Outcome::Done(note),
                     Err(e) => Outcome::Failed(format!("{e:#}")),
                 },
                 failed => failed,
             };
             match outcome {
-                Outcome::Done => println!("{}", seed_line(&job, "")),
-                Outcome::Compacted(note) => println!("{}", seed_line(&job, note.trim_start_matches("; "))),
+                Outcome::Done(note) => println!("{}", seed_line(&job, &note)),
                 Outcome::Failed(why) => {
                     let line = format!(
                         "{} seed {}: {why}; log: {}",
@@ -352,7 +347,7 @@ fn run_child(exe: &Path, job: &Job, opts: &RepeatOptions) -> Outcome {
             .status()
             .with_context(|| format!("starting {}", exe.display()))?;
         Ok(if status.success() {
-            Outcome::Done
+            Outcome::Done(String::new())
         } else {
             Outcome::Failed(format!("exited with {status}"))
         })
@@ -399,7 +394,7 @@ fn compact_if_asked(job: &Job, keep: Keep) -> Result<String> {
         String::new()
     } else {
         format!(
-            "; compacted: {} files, {:.1} MB",
+            "compacted: {} files, {:.1} MB",
             done.files,
             done.bytes as f64 / 1e6
         )

@@ -373,11 +373,12 @@ impl Runner {
         // A finished run's summary lists every trial: the completion marker. A folder
         // compacted by `repeat --keep final` has no resume state left, and needs none.
         let total = self.total_trials();
-        if let Some(finished) =
-            read_summary(&self.out.join("summary.json")).filter(|s| s.trials.len() >= total && done < total)
+        if let Ok(finished) = crate::stats::discover::read_run(&self.out)
+            && finished.trials.len() >= total
+            && done < total
         {
+            summary.seconds = finished.trials.iter().map(|t| t.seconds).sum();
             summary.trials = finished.trials;
-            summary.seconds = finished.seconds;
             return Ok(summary.trials.len());
         }
         if done == 0 {
@@ -422,11 +423,6 @@ impl Runner {
         }
         Ok(done)
     }
-}
-
-/// The run summary in `path`, if there is a readable one.
-fn read_summary(path: &Path) -> Option<Summary> {
-    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
 }
 
 /// `t, <states>, measured_<states>, <inputs>`; the last row has no inputs (blank).

@@ -132,32 +132,18 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
             .contains("| trial | stage |")
     );
 
-    let repeat_again = || {
-        ok(&ebpilco(&[
-            "repeat",
-            s(&cfg),
-            "--seeds",
-            "1..=3",
-            "--out",
-            s(&one),
-        ]))
+    let repeat_again = |extra: &[&str]| {
+        let mut args = vec!["repeat", s(&cfg), "--seeds", "1..=3", "--out", s(&one)];
+        args.extend(extra);
+        ok(&ebpilco(&args))
     };
-    let again = repeat_again();
+    let again = repeat_again(&[]);
     assert!(again.contains("0 to run, 3 already complete"), "{again}");
 
     // `--keep final` compacts the finished seeds: no resume state, of the trials only
     // the final one's trajectory, policy and model.
     let before = json(&one.join("summary.json"));
-    let text = ok(&ebpilco(&[
-        "repeat",
-        s(&cfg),
-        "--seeds",
-        "1..=3",
-        "--out",
-        s(&one),
-        "--keep",
-        "final",
-    ]));
+    let text = repeat_again(&["--keep", "final"]);
     assert!(
         text.contains("0 to run, 3 already complete") && text.contains("compacted: "),
         "{text}"
@@ -187,16 +173,7 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         without_seconds(&json(&one.join("summary.json")))
     );
     // A second compaction removes nothing; the seeds stay finished.
-    let again = ok(&ebpilco(&[
-        "repeat",
-        s(&cfg),
-        "--seeds",
-        "1..=3",
-        "--out",
-        s(&one),
-        "--keep",
-        "final",
-    ]));
+    let again = repeat_again(&["--keep", "final"]);
     assert!(
         again.contains("0 to run, 3 already complete") && !again.contains("compacted: "),
         "{again}"

@@ -120,8 +120,27 @@ pub fn sample_x0(mean: &[f64], var: f64, rng: &mut impl Rng) -> Result<Vec<f64>>
             format!("must be a finite number ≥ 0, got {var}"),
         ));
     }
-    let normal = Normal::new(0.0, var.sqrt()).map_err(|e| Error::invalid("rollout.x0_var", e.to_string()))?;
-    Ok(mean.iter().map(|m| m + normal.sample(rng)).collect())
+    sample_x0_per_state(mean, &vec![var.sqrt(); mean.len()], rng)
+}
+
+/// Draws `x0_i ~ N(mean_i, std_i²)`, one draw per state in order (so equal stds
+/// `√var` give [`sample_x0`]'s draws); a std that is negative or not finite, or a
+/// count other than the mean's, is an error.
+pub fn sample_x0_per_state(mean: &[f64], std: &[f64], rng: &mut impl Rng) -> Result<Vec<f64>> {
+    if std.len() != mean.len() {
+        return Err(Error::invalid(
+            "initial-state std",
+            format!("{} entries for {} states", std.len(), mean.len()),
+        ));
+    }
+    mean.iter()
+        .zip(std)
+        .map(|(&m, &s)| {
+            let normal =
+                Normal::new(0.0, s).map_err(|e| Error::invalid("initial-state std", format!("{s}: {e}")))?;
+            Ok(m + normal.sample(rng))
+        })
+        .collect()
 }
 
 /// Runs `steps` control steps on `plant` from `x0`: at each step the controller sees

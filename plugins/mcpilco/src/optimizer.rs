@@ -135,6 +135,19 @@ pub struct Task<'a> {
     pub steps: usize,
 }
 
+impl<'a> Task<'a> {
+    /// The particle simulation of `policy` on this task.
+    pub fn simulation(&self, policy: &'a dyn Policy) -> Simulation<'a> {
+        Simulation {
+            model: self.model,
+            policy,
+            cost: self.cost,
+            x0_mean: self.x0_mean,
+            x0_var: self.x0_var,
+        }
+    }
+}
+
 /// What one policy optimisation did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct OptimizationReport {
@@ -267,17 +280,10 @@ impl McPilco {
         rng: &mut ChaCha8Rng,
         observer: &mut dyn Observer,
     ) -> Result<OptimizationReport> {
-        let Task {
-            model,
-            cost,
-            spec,
-            x0_mean,
-            x0_var,
-            steps: horizon_steps,
-        } = *task;
+        let (model, spec) = (task.model, task.spec);
         self.check()?;
         let budget = if first { self.first_steps } else { self.steps };
-        let mut rollout = ParallelStep::new(model, &*policy, self.particles, horizon_steps, self.blocks)?;
+        let mut rollout = ParallelStep::new(model, &*policy, self.particles, task.steps, self.blocks)?;
         rollout.set_measurement_std(self.measurement_noise);
         rollout.set_model_noise(model, self.model_noise)?;
         let mut report = OptimizationReport::default();
@@ -288,13 +294,7 @@ impl McPilco {
         // The reference's initial cost (it uses the trial's dropout despite its name).
         let mut c_prev = f64::NAN;
         for _ in 0..NAN_RETRIES {
-            let sim = Simulation {
-                model,
-                policy: &*policy,
-                cost,
-                x0_mean,
-                x0_var,
-            };
+            let sim = task.simulation(&*policy);
             if let Some((j, _)) = Self::finite_forward(&mut rollout, &sim, self.dropout, rng)? {
                 c_prev = j;
                 break;
@@ -321,13 +321,7 @@ impl McPilco {
         let mut best_theta = theta.clone();
         let mut k = 0;
         while k < budget {
-            let sim = Simulation {
-                model,
-                policy: &*policy,
-                cost,
-                x0_mean,
-                x0_var,
-            };
+            let sim = task.simulation(&*policy);
             let Some((j, spread)) = Self::finite_value_and_gradient(&mut rollout, &sim, p, rng, &mut grad)?
             else {
                 // NaN after every retry: re-initialise and start the schedule over (the
