@@ -302,10 +302,10 @@ pub fn step_report(
                 let mut grad = vec![0.0; theta.len()];
                 let timing = time_repeats(repeats, || {
                     pool.install(|| {
-                        let sim = ebpilco_mcpilco::Simulation {
+                        let sim = ebpilco_api::particles::Simulation {
                             model: &model,
                             policy: &policy,
-                            cost: cost.as_ref(),
+                            cost: Some(cost.as_ref()),
                             x0_mean: &[0.0; 4],
                             x0_var: 1e-4,
                         };

@@ -4,10 +4,10 @@
 //! measurement noise included.
 
 use ebpilco::api::observer::Silent;
+use ebpilco::api::particles::{ParticleRollout, Simulation};
 use ebpilco::api::testing::{rel_error, richardson};
 use ebpilco::api::{Cost, DynamicsModel, Plant, Policy};
 use ebpilco::gp::SpeedIntegrationGp;
-use ebpilco::mcpilco::{ParticleRollout, Simulation};
 use ebpilco::plants::CartPoleOde;
 use ebpilco::policies::RbfPolicy;
 use rand::SeedableRng;
@@ -49,7 +49,7 @@ fn gradient_error(
                 &Simulation {
                     model,
                     policy,
-                    cost,
+                    cost: Some(cost),
                     x0_mean: x0,
                     x0_var: 1e-4,
                 },
@@ -152,4 +152,79 @@ fn pendubot_particle_gradient_matches_finite_differences() {
         );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
+}
+
+/// The forward-only rollout (the one `compare` and pretraining use: the policy acts
+/// per particle through `act`) simulates the same particles as the optimiser's
+/// (batched `act_batch`, tapes kept) from the same draws; without model sampling and
+/// initial spread every particle follows the model's mean; and what a forward-only
+/// rollout cannot do (dropout, a reverse pass) is an error.
+#[test]
+fn forward_only_particles_match_the_optimisers() {
+    let mut plant = CartPoleOde::default();
+    let spec = Plant::spec(&plant);
+    let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
+    let mut model = SpeedIntegrationGp::default();
+    model.fit(&spec, &data, &mut Silent).unwrap();
+    let policy = policy(&spec);
+    let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
+    let cost = cost.as_ref();
+    let sim = |cost, x0_var| Simulation {
+        model: &model,
+        policy: &policy,
+        cost,
+        x0_mean: &[0.0; 4],
+        x0_var,
+    };
+    let (m, steps) = (7, 30);
+    let mut batched = ParticleRollout::new(&model, &policy, m, steps).unwrap();
+    let mut single = ParticleRollout::forward_only(&model, m, steps).unwrap();
+    let (j_batched, _) = batched
+        .forward(&sim(Some(cost), 1e-4), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    let (j_single, _) = single
+        .forward(&sim(Some(cost), 1e-4), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    assert!(
+        (j_batched - j_single).abs() < 1e-10 * j_batched.abs(),
+        "{j_batched} vs {j_single}"
+    );
+    let gap = (0..steps)
+        .flat_map(|t| {
+            batched.states[t]
+                .iter()
+                .zip(&single.states[t])
+                .map(|(a, b)| (a - b).abs())
+        })
+        .fold(0.0f64, f64::max);
+    assert!(gap < 1e-9, "largest state difference {gap:.2e}");
+    assert!(j_single > 0.0 && single.states[steps - 1].iter().any(|v| v.abs() > 1e-3));
+
+    single.set_model_sampling(false);
+    let (j_none, spread) = single
+        .forward(&sim(None, 0.0), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .unwrap();
+    assert_eq!((j_none, spread), (0.0, 0.0), "no cost: no estimate");
+    for t in 0..steps {
+        let first = &single.states[t][..4];
+        for p in 1..m {
+            assert_eq!(
+                &single.states[t][p * 4..(p + 1) * 4],
+                first,
+                "step {t}, particle {p}"
+            );
+        }
+    }
+    assert!(
+        single
+            .forward(&sim(None, 0.0), 0.25, &mut ChaCha8Rng::seed_from_u64(9))
+            .is_err()
+    );
+    let mut grad = vec![0.0; policy.parameters().len()];
+    assert!(single.backward(&model, &policy, cost, &mut grad).is_err());
+    assert!(
+        batched.set_input_noise(0.1).is_err(),
+        "input noise is forward-only"
+    );
+    assert!(single.set_input_noise(f64::NAN).is_err());
 }

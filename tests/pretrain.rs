@@ -9,7 +9,7 @@ use ebpilco::ExperimentConfig;
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{BayesianPretrain, Plan, Policy, PretrainMethod, Transitions};
 use ebpilco::policies::{RbfPolicy, TimeVaryingLinear};
-use ebpilco::prediction::Perturbations;
+use ebpilco::prediction::{ParticleStart, Perturbations};
 use ebpilco::stages::simulate_on_model;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -65,9 +65,11 @@ fn a_pretrained_policy_reproduces_the_ilqr_inputs_on_its_trajectory() {
     let demos = simulate_on_model(
         model,
         &controller,
-        &x0,
-        1e-4,
-        10,
+        ParticleStart {
+            particles: 10,
+            x0_mean: &x0,
+            x0_var: 1e-4,
+        },
         STEPS,
         Perturbations::PARTICLES,
         &mut rng,
@@ -150,9 +152,11 @@ fn input_noise_perturbs_the_states_but_not_the_recorded_controller_inputs() {
         simulate_on_model(
             model,
             &controller,
-            &x0,
-            0.0,
-            2,
+            ParticleStart {
+                particles: 2,
+                x0_mean: &x0,
+                x0_var: 0.0,
+            },
             STEPS,
             perturb,
             &mut ChaCha8Rng::seed_from_u64(3),

@@ -10,7 +10,7 @@ use plotters::prelude::*;
 
 use super::draw::{colour, err, padded, write_png};
 use crate::ExperimentConfig;
-use crate::prediction::{Particles, predict_particles};
+use crate::prediction::{ParticleStart, Particles, predict_particles};
 use crate::stats::discover::RunRecord;
 use crate::stats::percentile::percentile;
 use crate::table::Table;
@@ -33,7 +33,8 @@ struct Panel {
 
 fn panel(name: &str, times: &[f64], plant: Vec<f64>, particles: &Particles, i: usize, input: bool) -> Panel {
     let steps = if input {
-        particles.inputs.len()
+        // The plant applies no input at its last state.
+        particles.inputs.len().saturating_sub(1)
     } else {
         particles.states.len()
     };
@@ -93,18 +94,14 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
         Ok(rows.iter().map(|r| r[j]).collect())
     };
     let times = col("t")?;
-    let steps = rows.len().saturating_sub(1);
     let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
-    let pred = predict_particles(
-        model.as_ref(),
-        policy.as_ref(),
-        &x0,
-        cfg.rollout.x0_var,
-        steps,
+    let start = ParticleStart {
         particles,
-        seed,
-    )
-    .with_context(|| format!("predicting with {}", model_file.display()))?;
+        x0_mean: &x0,
+        x0_var: cfg.rollout.x0_var,
+    };
+    let pred = predict_particles(model.as_ref(), policy.as_ref(), start, rows.len(), seed)
+        .with_context(|| format!("predicting with {}", model_file.display()))?;
     // One panel per generalised position (the joint coordinates), then one per input.
     let positions: Vec<usize> = if spec.position_velocity.is_empty() {
         (0..spec.state_dim()).collect()

@@ -7,9 +7,9 @@ use ebpilco_api::{
     Result, Stage, Tables, TrialContext, TrialOutput, register_plugin,
 };
 use ebpilco_policies::TimeVaryingLinear;
-use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 
-use crate::prediction::{Perturbations, simulate_particles};
+use crate::prediction::{ParticleStart, Perturbations, simulate_particles};
 use serde::{Deserialize, Serialize};
 
 /// Which pretraining the stage does (the paper's comparison).
@@ -70,47 +70,29 @@ impl Default for PretrainPolicy {
     }
 }
 
-/// `trajectories` closed-loop trajectories of `controller` on `model`, `steps`
-/// states each, simulated as particles ([`simulate_particles`]); returns every
+/// `trajectories` closed-loop trajectories of `controller` on `model` from `x0`,
+/// `steps` states each, simulated as particles ([`simulate_particles`]); returns every
 /// visited state with the controller's input there.
-#[allow(clippy::too_many_arguments)]
 pub fn simulate_on_model(
     model: &dyn DynamicsModel,
     controller: &dyn Policy,
-    x0_mean: &[f64],
-    x0_var: f64,
-    trajectories: usize,
+    x0: ParticleStart,
     steps: usize,
     perturb: Perturbations,
-    rng: &mut impl Rng,
+    rng: &mut ChaCha8Rng,
 ) -> Result<Demonstrations> {
     if steps == 0 {
         return Err(Error::invalid("PretrainPolicy", "needs at least one step"));
     }
-    let particles = simulate_particles(
-        model,
-        controller,
-        x0_mean,
-        x0_var,
-        steps - 1,
-        trajectories,
-        perturb,
-        rng,
-    )?;
-    let (nx, nu) = (x0_mean.len(), model.spec().map_or(0, |s| s.input_dim()));
+    let particles = simulate_particles(model, controller, x0, steps, perturb, rng)?;
+    let (nx, nu) = (x0.x0_mean.len(), model.spec().map_or(0, |s| s.input_dim()));
     let mut demos = Demonstrations::new(nx, nu);
-    let mut u = vec![0.0; nu];
     for t in 0..steps {
-        for p in 0..trajectories {
-            let x = &particles.states[t][p * nx..(p + 1) * nx];
-            match particles.inputs.get(t) {
-                Some(inputs) => demos.push(x, &inputs[p * nu..(p + 1) * nu]),
-                // The last state: the simulation applies no input there.
-                None => {
-                    controller.act(x, t, &mut u)?;
-                    demos.push(x, &u);
-                }
-            }
+        for p in 0..x0.particles {
+            demos.push(
+                &particles.states[t][p * nx..(p + 1) * nx],
+                &particles.inputs[t][p * nu..(p + 1) * nu],
+            );
         }
     }
     Ok(demos)
@@ -200,9 +182,11 @@ impl Stage for PretrainPolicy {
         let demos = simulate_on_model(
             &*model,
             &controller,
-            &x_mean,
-            ctx.rollout.x0_var,
-            self.trajectories,
+            ParticleStart {
+                particles: self.trajectories,
+                x0_mean: &x_mean,
+                x0_var: ctx.rollout.x0_var,
+            },
             ctx.steps,
             Perturbations {
                 sample_model: self.sample,

@@ -29,6 +29,7 @@ pub mod memory;
 pub mod model;
 pub mod observer;
 pub mod optim;
+pub mod particles;
 pub mod plant;
 pub mod policy;
 pub mod registry;

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::parallel::ParallelStep;
-use crate::rollout::Simulation;
+use ebpilco_api::particles::Simulation;
 
 /// Settings of MC-PILCO's policy optimisation (the reference's defaults).
 ///
@@ -141,7 +141,7 @@ impl<'a> Task<'a> {
         Simulation {
             model: self.model,
             policy,
-            cost: self.cost,
+            cost: Some(self.cost),
             x0_mean: self.x0_mean,
             x0_var: self.x0_var,
         }

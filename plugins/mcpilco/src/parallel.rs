@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::rollout::{ParticleRollout, Simulation};
+use ebpilco_api::particles::{ParticleRollout, Simulation};
 
 /// `blocks` particle rollouts that together hold `particles` particles.
 pub struct ParallelStep {
@@ -86,8 +86,11 @@ impl ParallelStep {
             let mut r = ChaCha8Rng::seed_from_u64(seed);
             let out = rollout.forward(sim, p_dropout, &mut r)?;
             if with_grad {
+                let cost = sim
+                    .cost
+                    .ok_or_else(|| ebpilco_api::Error::invalid("ParallelStep", "a gradient needs a cost"))?;
                 g.iter_mut().for_each(|v| *v = 0.0);
-                rollout.backward(sim.model, sim.policy, sim.cost, g)?;
+                rollout.backward(sim.model, sim.policy, cost, g)?;
             }
             Ok(out)
         };
