@@ -25,20 +25,35 @@ fn policy(spec: &ebpilco::api::SystemSpec) -> RbfPolicy {
     policy
 }
 
-/// The relative error of the reverse-pass dJ/dθ against finite differences, for 5
-/// particles over `steps` steps from `x0` (noise seed 17); prints `label`.
-#[allow(clippy::too_many_arguments)]
-fn gradient_error(
-    model: &SpeedIntegrationGp,
-    policy: &RbfPolicy,
-    cost: &dyn Cost,
-    x0: &[f64],
-    steps: usize,
+/// The randomness of one gradient check's rollout.
+#[derive(Debug, Clone, Copy)]
+struct Noise {
     dropout: f64,
     measurement_std: f64,
     model_noise: bool,
+}
+
+/// No dropout, measurement noise or model noise.
+const NO_NOISE: Noise = Noise {
+    dropout: 0.0,
+    measurement_std: 0.0,
+    model_noise: false,
+};
+
+/// The relative error of the reverse-pass dJ/dθ against finite differences, for 5
+/// particles over `steps` steps from `x0` (noise seed 17); prints `label`.
+fn gradient_error(
+    (model, policy, cost): (&SpeedIntegrationGp, &RbfPolicy, &dyn Cost),
+    x0: &[f64],
+    steps: usize,
+    noise: Noise,
     label: &str,
 ) -> f64 {
+    let Noise {
+        dropout,
+        measurement_std,
+        model_noise,
+    } = noise;
     let mut rollout = ParticleRollout::new(model, policy, 5, steps).unwrap();
     rollout.set_measurement_std(measurement_std);
     rollout.set_model_noise(model, model_noise).unwrap();
@@ -106,17 +121,12 @@ fn particle_gradient_matches_finite_differences() {
         (0.25, 0.05, true),
     ] {
         let label = format!("dropout {dropout}, measurement noise {noise}, model noise {model_noise}");
-        let e = gradient_error(
-            &model,
-            &policy,
-            cost.as_ref(),
-            &[0.0; 4],
-            8,
+        let noise = Noise {
             dropout,
-            noise,
+            measurement_std: noise,
             model_noise,
-            &label,
-        );
+        };
+        let e = gradient_error((&model, &policy, cost.as_ref()), &[0.0; 4], 8, noise, &label);
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");
     }
 }
@@ -140,14 +150,10 @@ fn pendubot_particle_gradient_matches_finite_differences() {
     for steps in [8, 40] {
         let label = format!("{steps} steps");
         let e = gradient_error(
-            &model,
-            &policy,
-            cfg.report_cost.as_ref(),
+            (&model, &policy, cfg.report_cost.as_ref()),
             &x0,
             steps,
-            0.0,
-            0.0,
-            false,
+            NO_NOISE,
             &label,
         );
         assert!(e < 1e-5, "{label}: relative error {e:.2e}");

@@ -10,7 +10,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
 use crate::features::FeatureMap;
-use crate::fit::fit_hyperparameters;
+use crate::fit::{FitSettings, fit_hyperparameters};
 use crate::kernel::SeArd;
 use crate::posterior::{Posterior, Scratch};
 use crate::sod;
@@ -149,9 +149,11 @@ impl Ensemble {
                     &z,
                     &target.values,
                     &init,
-                    &config.optimizer,
-                    config.min_noise_std,
-                    config.train_signal,
+                    FitSettings {
+                        method: &config.optimizer,
+                        min_noise_std: config.min_noise_std,
+                        train_signal: config.train_signal,
+                    },
                     &task,
                     observer,
                 );

@@ -339,19 +339,32 @@ pub struct HyperFit {
     pub iterations: usize,
 }
 
+/// How [`fit_hyperparameters`] fits (the GP config's keys of the same names).
+#[derive(Debug, Clone, Copy)]
+pub struct FitSettings<'a> {
+    /// The optimiser.
+    pub method: &'a FitMethod,
+    /// Floor of the noise std.
+    pub min_noise_std: f64,
+    /// Whether the signal std is fitted (else kept at `init`'s).
+    pub train_signal: bool,
+}
+
 /// Optimises `init` on features `z` (`N × D`) and targets `y`, including the scales of
 /// its polynomial part if it has one.
-#[allow(clippy::too_many_arguments)]
 pub fn fit_hyperparameters(
     z: &[f64],
     y: &[f64],
     init: &SeArd,
-    method: &FitMethod,
-    min_noise_std: f64,
-    train_signal: bool,
+    settings: FitSettings,
     task: &str,
     observer: &mut dyn Observer,
 ) -> HyperFit {
+    let FitSettings {
+        method,
+        min_noise_std,
+        train_signal,
+    } = settings;
     let mut nll = NegLogLikelihood::new(
         z,
         y,

@@ -109,6 +109,25 @@ struct PolyScratch {
     fa: Vec<f64>,
     /// One column's second degree-2 factor (forward) or its weight (backward).
     fb: Vec<f64>,
+    /// `∂L/∂features` through `K*_P` being summed, `D × cap`.
+    acc: Vec<f64>,
+}
+
+/// The sizes of one batched prediction: `m` particles in buffers of `cap`, `n`
+/// training points, `d` features.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    m: usize,
+    cap: usize,
+    n: usize,
+    d: usize,
+}
+
+/// The gradients arriving at one output's latent mean and variance, per particle.
+#[derive(Clone, Copy)]
+struct Upstream<'a> {
+    mean: &'a [f64],
+    var: &'a [f64],
 }
 
 /// Per-output buffers of one batched prediction, sized for `cap` particles.
@@ -231,6 +250,7 @@ impl Posterior {
                 lin: vec![0.0; cap],
                 fa: vec![0.0; cap],
                 fb: vec![0.0; cap],
+                acc: vec![0.0; d * cap],
             }),
         }
     }
@@ -273,7 +293,7 @@ impl Posterior {
         }
         // With a polynomial part, K* is the sum in `kt` and `s.k` keeps the SE part.
         if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
-            pc.forward(feat, m, cap, n, d, &s.k, ps);
+            pc.forward(feat, Shape { m, cap, n, d }, &s.k, ps);
         }
         let k_total: &[f64] = match (&self.poly, &s.poly) {
             (Some(_), Some(ps)) => &ps.kt,
@@ -363,18 +383,12 @@ impl Posterior {
             }
         }
         if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
-            pc.backward(
-                g_mean,
-                &s.w[..m],
-                &self.alpha,
-                &s.a,
-                m,
-                cap,
-                d,
-                ps,
-                &mut s.acc,
-                d_feat,
-            );
+            let upstream = Upstream {
+                mean: g_mean,
+                var: &s.w[..m],
+            };
+            let shape = Shape { m, cap, n, d };
+            pc.backward(upstream, &self.alpha, &s.a, shape, ps, d_feat);
         }
     }
 }
@@ -396,17 +410,8 @@ impl PolyCache {
     /// `ps.kt = kse + K*_P` and the polynomial prior variances for the `m` query
     /// features `feat` (`D × cap`).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn forward(
-        &self,
-        feat: &[f64],
-        m: usize,
-        cap: usize,
-        n: usize,
-        d: usize,
-        kse: &[f64],
-        ps: &mut PolyScratch,
-    ) {
+    fn forward(&self, feat: &[f64], shape: Shape, kse: &[f64], ps: &mut PolyScratch) {
+        let Shape { m, cap, n, d } = shape;
         for k in 0..d {
             ps.q[k * cap..k * cap + m].copy_from_slice(&feat[k * cap..k * cap + m]);
         }
@@ -457,23 +462,24 @@ impl PolyCache {
 
     /// Adds the polynomial part's `∂L/∂features` into `d_feat`: through `K*_P` with
     /// `∂L/∂K*_pj = g_mean_p α_j − 2 g_var_p (K*Γ⁻¹)_pj`, and through the prior
-    /// variance. `acc` is `D × cap` scratch.
+    /// variance (`kg` is `K*Γ⁻¹`, `cap × N` column-major).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn backward(
         &self,
-        g_mean: &[f64],
-        g_var: &[f64],
+        upstream: Upstream,
         alpha: &[f64],
         kg: &[f64],
-        m: usize,
-        cap: usize,
-        d: usize,
+        shape: Shape,
         ps: &mut PolyScratch,
-        acc: &mut [f64],
         d_feat: &mut [f64],
     ) {
+        let Shape { m, cap, d, .. } = shape;
+        let Upstream {
+            mean: g_mean,
+            var: g_var,
+        } = upstream;
         let quad = !self.a2.is_empty();
+        let acc = &mut ps.acc;
         acc[..d * cap].fill(0.0);
         for (j, &alpha_j) in alpha.iter().enumerate() {
             let row = j * d..(j + 1) * d;

@@ -164,10 +164,10 @@ impl BayesianObjective {
         let gram = phi.tr_mul(&phi);
         let mut d_phi = DMatrix::<f64>::zeros(n, m);
         let (mut total, mut mus) = (0.0, Vec::new());
-        for (k, y) in self.targets.iter().enumerate() {
+        for k in 0..self.targets.len() {
             let block = &per_input[k * (m + 1)..(k + 1) * (m + 1)];
             let g = &mut grad[d + m * d + k * (m + 1)..d + m * d + (k + 1) * (m + 1)];
-            let terms = self.input_terms(k, y, block, &phi, &gram, &mut d_phi, g)?;
+            let terms = self.input_terms(k, block, &phi, &gram, &mut d_phi, g)?;
             total += terms.value;
             mus.push(terms.mu.as_slice().to_vec());
         }
@@ -186,11 +186,9 @@ impl BayesianObjective {
 
     /// Input `k`: its value and `μ*`; writes the gradient of its `[log s, log σ]`
     /// block into `g` and adds its `∂L/∂Φ` into `d_phi`.
-    #[allow(clippy::too_many_arguments)]
     fn input_terms(
         &self,
         k: usize,
-        y: &[f64],
         block: &[f64],
         phi: &DMatrix<f64>,
         gram: &DMatrix<f64>,
@@ -198,6 +196,7 @@ impl BayesianObjective {
         g: &mut [f64],
     ) -> Option<InputTerms> {
         let (m, n, c) = (self.basis, self.points(), self.logdet_weight);
+        let y: &[f64] = &self.targets[k];
         let (log_s, log_sigma) = block.split_at(m);
         // A soft floor on σ: below it the objective is flat in log σ.
         let floored = log_sigma[0] < self.min_log_noise[k];

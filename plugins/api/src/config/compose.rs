@@ -300,86 +300,78 @@ fn extend(file: &Path, mut own: Layer, chain: &mut Vec<PathBuf>) -> Result<Layer
     })?;
     let base_layer = parse(&base_src, &base)?;
     let mut merged = resolve_extends(&base, base_layer, chain)?;
-    merge_table(
-        &mut merged.doc,
-        own.doc,
-        &mut Vec::new(),
-        &mut Vec::new(),
-        &mut merged.origins,
-        &own.origins,
+    Merge {
+        bp: Vec::new(),
+        op: Vec::new(),
+        bo: &mut merged.origins,
+        oo: &own.origins,
         file,
-    )?;
+    }
+    .table(&mut merged.doc, own.doc)?;
     Ok(merged)
 }
 
-/// Merges table `over` (at `op` in its layer, origins `oo`) into `base` (at `bp`,
-/// origins `bo`).
-fn merge_table(
-    base: &mut Table,
-    over: Table,
-    bp: &mut Vec<Seg>,
-    op: &mut Vec<Seg>,
-    bo: &mut Origins,
-    oo: &Origins,
-    file: &Path,
-) -> Result<(), ConfigError> {
-    for (key, value) in over {
-        bp.push(Seg::Key(key.clone()));
-        op.push(Seg::Key(key.clone()));
-        match (base.get_mut(&key), value) {
-            (Some(Value::Table(b)), Value::Table(o)) => {
-                if let Some(origin) = oo.get(op) {
-                    bo.insert(bp.clone(), origin.clone());
-                }
-                merge_table(b, o, bp, op, bo, oo, file)?;
-            }
-            (Some(Value::Array(b)), Value::Table(o)) => merge_indexed(&key, b, o, bp, op, bo, oo, file)?,
-            (_, value) => {
-                replace_origins(bo, bp, oo, op);
-                base.insert(key, value);
-            }
-        }
-        bp.pop();
-        op.pop();
-    }
-    Ok(())
+/// One layer merged into another: the paths being walked in the base (`bp`) and in
+/// the overriding layer (`op`), their origins, and the overriding layer's file.
+struct Merge<'a> {
+    bp: Vec<Seg>,
+    op: Vec<Seg>,
+    bo: &'a mut Origins,
+    oo: &'a Origins,
+    file: &'a Path,
 }
 
-/// Merges a table keyed by 1-based element numbers into array `base`.
-#[allow(clippy::too_many_arguments)]
-fn merge_indexed(
-    name: &str,
-    base: &mut [Value],
-    over: Table,
-    bp: &mut Vec<Seg>,
-    op: &mut Vec<Seg>,
-    bo: &mut Origins,
-    oo: &Origins,
-    file: &Path,
-) -> Result<(), ConfigError> {
-    for (number, value) in over {
-        op.push(Seg::Key(number.clone()));
-        let line = oo.get(op).and_then(|o| o.line);
-        let index = element_index(name, &number, base.len()).map_err(|m| {
-            error(
-                Source::File(file.to_path_buf()),
-                line,
-                Some(format!("{name}.{number}")),
-                m,
-            )
-        })?;
-        bp.push(Seg::Index(index));
-        match (&mut base[index], value) {
-            (Value::Table(b), Value::Table(o)) => merge_table(b, o, bp, op, bo, oo, file)?,
-            (slot, value) => {
-                replace_origins(bo, bp, oo, op);
-                *slot = value;
+impl Merge<'_> {
+    /// Merges table `over` (at `op` in its layer) into `base` (at `bp`).
+    fn table(&mut self, base: &mut Table, over: Table) -> Result<(), ConfigError> {
+        for (key, value) in over {
+            self.bp.push(Seg::Key(key.clone()));
+            self.op.push(Seg::Key(key.clone()));
+            match (base.get_mut(&key), value) {
+                (Some(Value::Table(b)), Value::Table(o)) => {
+                    if let Some(origin) = self.oo.get(&self.op) {
+                        self.bo.insert(self.bp.clone(), origin.clone());
+                    }
+                    self.table(b, o)?;
+                }
+                (Some(Value::Array(b)), Value::Table(o)) => self.indexed(&key, b, o)?,
+                (_, value) => {
+                    replace_origins(self.bo, &self.bp, self.oo, &self.op);
+                    base.insert(key, value);
+                }
             }
+            self.bp.pop();
+            self.op.pop();
         }
-        bp.pop();
-        op.pop();
+        Ok(())
     }
-    Ok(())
+
+    /// Merges a table keyed by 1-based element numbers into array `base`.
+    fn indexed(&mut self, name: &str, base: &mut [Value], over: Table) -> Result<(), ConfigError> {
+        for (number, value) in over {
+            self.op.push(Seg::Key(number.clone()));
+            let line = self.oo.get(&self.op).and_then(|o| o.line);
+            let index = element_index(name, &number, base.len()).map_err(|m| {
+                error(
+                    Source::File(self.file.to_path_buf()),
+                    line,
+                    Some(format!("{name}.{number}")),
+                    m,
+                )
+            })?;
+            self.bp.push(Seg::Index(index));
+            match (&mut base[index], value) {
+                (Value::Table(b), Value::Table(o)) => self.table(b, o)?,
+                (slot, value) => {
+                    replace_origins(self.bo, &self.bp, self.oo, &self.op);
+                    *slot = value;
+                }
+            }
+            self.bp.pop();
+            self.op.pop();
+        }
+        Ok(())
+    }
 }
 
 /// The 0-based index of 1-based element `number` of array `name` of length `len`.
