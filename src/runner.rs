@@ -70,10 +70,16 @@ pub struct Summary {
     pub trials: Vec<TrialSummary>,
 }
 
-/// What `state.json` holds: enough to continue after the trial.
+/// What `state.json` holds: enough to continue after the trial — each stage's
+/// runtime state ([`Stage::state`]; the settings come from `config.toml`) and the
+/// state the stages share.
 #[derive(Debug, Serialize, Deserialize)]
 struct RunState {
-    stages: Vec<Box<dyn Stage>>,
+    /// One entry per stage, in config order. Folders written before stages kept their
+    /// state apart hold each whole stage here, under `stages`; [`Stage::restore`]
+    /// picks its keys out of it.
+    #[serde(alias = "stages")]
+    stage_states: Vec<serde_json::Value>,
     shared: Shared,
 }
 
@@ -245,7 +251,7 @@ impl Runner {
                     let entry = self.record(trial, &name, &output)?;
                     data.push_trajectory(&output.rollout.measured, &output.rollout.inputs);
                     let state = RunState {
-                        stages: stages.clone(),
+                        stage_states: stages.iter().map(|s| s.state()).collect(),
                         shared: shared.clone(),
                     };
                     write_atomic(
@@ -413,7 +419,24 @@ impl Runner {
                 ),
             )
         })?;
-        *stages = state.stages;
+        if state.stage_states.len() != stages.len() {
+            return Err(Error::invalid(
+                state_path.display().to_string(),
+                format!(
+                    "holds the state of {} stage(s), the config has {}",
+                    state.stage_states.len(),
+                    stages.len()
+                ),
+            ));
+        }
+        for (stage, saved) in stages.iter_mut().zip(state.stage_states) {
+            stage.restore(saved).map_err(|e| {
+                Error::invalid(
+                    state_path.display().to_string(),
+                    format!("cannot restore a stage: {e}"),
+                )
+            })?;
+        }
         *shared = state.shared;
         let model_file = last.join("model.json");
         if model_file.exists() {

@@ -28,7 +28,7 @@ fn simulate_writes_one_row_per_step_plus_the_start() {
         assert_eq!(lines[1], "0,0,0,0,0");
         assert!(lines[61].starts_with("3,"), "{}", lines[61]);
         let last: Vec<f64> = lines[61].split(',').map(|v| v.parse().unwrap()).collect();
-        // The sine input pushes the cart ~13.5 m to the right (see rust-stack.md §1.6).
+        // The sine input pushes the cart about 13.5 m to the right.
         assert!((last[1] - 13.55).abs() < 0.05, "{config}: final p = {}", last[1]);
     }
 }
@@ -317,4 +317,25 @@ fn a_closed_pipe_ends_output_quietly() {
     let status = child.wait().unwrap();
     assert!(!err.contains("panicked") && !err.contains("Broken pipe"), "{err}");
     assert_eq!(status.signal(), Some(libc::SIGPIPE), "{status:?}: {err}");
+}
+
+/// `check` prints settings only: the stages' runtime state (plans made, the current
+/// noise decay, trials done) is not part of a config, and a config cannot set it.
+#[test]
+fn check_prints_settings_not_runtime_state() {
+    let text = stdout(&ebpilco(&["check", "models/cartpole/eb-mc-pilco.toml"]));
+    assert!(text.contains("type = \"IlqrExploration\"") && text.contains("type = \"McPilcoTrials\""));
+    for key in ["plans_made", "last_mean_variance", "done ="] {
+        assert!(!text.contains(key), "{key} in\n{text}");
+    }
+    let err = stderr(&ebpilco(&[
+        "check",
+        "models/cartpole/gp-ilqr.toml",
+        "--set",
+        "stages.2.plans_made=3",
+    ]));
+    assert!(
+        err.contains("plans_made") && err.contains("unknown field"),
+        "{err}"
+    );
 }

@@ -133,6 +133,65 @@ fn a_killed_run_resumes_to_the_same_result() {
         assert!(full.join("trial_005").join(f).exists(), "{f}");
     }
     assert!(!full.join("trial_000/policy.json").exists());
+
+    // A folder written before the stages kept their runtime state apart holds each
+    // whole stage (settings and state) in state.json under `stages`: it resumes to the
+    // same trials.
+    let legacy = dir.path().join("legacy");
+    std::fs::create_dir_all(&legacy).unwrap();
+    std::fs::copy(full.join("config.toml"), legacy.join("config.toml")).unwrap();
+    for t in 0..3 {
+        let (from, to) = (
+            full.join(format!("trial_{t:03}")),
+            legacy.join(format!("trial_{t:03}")),
+        );
+        std::fs::create_dir_all(&to).unwrap();
+        for f in std::fs::read_dir(&from).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, to.join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    let state_file = legacy.join("trial_002/state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&state_file).unwrap()).unwrap();
+    let saved = state["stage_states"].as_array().unwrap().clone();
+    let stages: Vec<serde_json::Value> = a["config"]["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(&saved)
+        .map(|(settings, saved)| {
+            let mut whole = settings.clone();
+            if let Some(fields) = saved.as_object() {
+                for (k, v) in fields.iter().filter(|(_, v)| !v.is_null()) {
+                    whole[k] = v.clone();
+                }
+            }
+            whole
+        })
+        .collect();
+    assert!(stages[1]["plans_made"] == 2, "{:?}", stages[1]);
+    let object = state.as_object_mut().unwrap();
+    object.remove("stage_states");
+    object.insert("stages".into(), serde_json::Value::Array(stages));
+    std::fs::write(&state_file, serde_json::to_string(&state).unwrap()).unwrap();
+    ok(&ebpilco(&[
+        "run",
+        "models/cartpole/gp-ilqr.toml",
+        "--seed",
+        "3",
+        "--out",
+        legacy.to_str().unwrap(),
+        "--resume",
+    ]));
+    for t in 3..6 {
+        let name = format!("trial_{t:03}/rollout.json");
+        assert_eq!(
+            std::fs::read_to_string(full.join(&name)).unwrap(),
+            std::fs::read_to_string(legacy.join(&name)).unwrap(),
+            "legacy resume: {name}"
+        );
+    }
 }
 
 #[test]

@@ -32,7 +32,8 @@ use serde::{Deserialize, Serialize};
 pub struct IlqrExploration {
     /// Number of trials.
     pub trials: usize,
-    /// Noise decay `a` (current value: it falls as the stage runs).
+    /// Noise decay `a` of the first trial (it falls as the stage runs, see
+    /// [`ExplorationState::decay`]).
     pub decay: f64,
     /// Variance offset `b`.
     pub offset: f64,
@@ -55,10 +56,22 @@ pub struct IlqrExploration {
     /// trials to the next stage: explore until the planner's controller works on the
     /// plant, then pretrain on it (`trials` is then the most the stage runs).
     pub until_success: bool,
-    /// Plans made so far (state).
+    /// What the stage has learned so far (not a setting: never read from or written
+    /// to a config; crosses a resume through [`Stage::state`]).
+    #[serde(skip)]
+    pub progress: ExplorationState,
+}
+
+/// The runtime state of [`IlqrExploration`], apart from its settings.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExplorationState {
+    /// Plans made so far (the first one starts from random controls).
     pub plans_made: usize,
-    /// Mean total model variance of the previous trial (state).
+    /// Mean total model variance of the previous trial.
     pub last_mean_variance: Option<f64>,
+    /// The current noise decay `a` (`None`: the configured one, before any decrease).
+    pub decay: Option<f64>,
 }
 
 impl Default for IlqrExploration {
@@ -74,8 +87,7 @@ impl Default for IlqrExploration {
             random_first: true,
             plan_margin: 0.5,
             until_success: false,
-            plans_made: 0,
-            last_mean_variance: None,
+            progress: ExplorationState::default(),
         }
     }
 }
@@ -149,16 +161,17 @@ impl Stage for IlqrExploration {
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
         let plan_steps = ctx.steps + (self.plan_margin / spec.dt).round() as usize;
-        let initial: Option<Vec<Vec<f64>>> = (self.plans_made == 0 && self.random_first).then(|| {
-            (0..plan_steps)
-                .map(|_| {
-                    bounds
-                        .iter()
-                        .map(|b| ctx.rng.random_range(b.lower..b.upper))
-                        .collect()
-                })
-                .collect()
-        });
+        let initial: Option<Vec<Vec<f64>>> =
+            (self.progress.plans_made == 0 && self.random_first).then(|| {
+                (0..plan_steps)
+                    .map(|_| {
+                        bounds
+                            .iter()
+                            .map(|b| ctx.rng.random_range(b.lower..b.upper))
+                            .collect()
+                    })
+                    .collect()
+            });
         let plan = optimizer.optimize(
             &*model,
             cost,
@@ -175,7 +188,8 @@ impl Stage for IlqrExploration {
         let mut tape = model.new_tape(1)?;
         let (mut mean, mut var) = (vec![0.0; nx], vec![0.0; nx]);
         let (mut variance_sum, mut noise_std_sum) = (0.0, 0.0);
-        let (decay, offset, noise, margin) = (self.decay, self.offset, self.noise, self.clip_margin);
+        let decay = self.progress.decay.unwrap_or(self.decay);
+        let (offset, noise, margin) = (self.offset, self.noise, self.clip_margin);
         let scales: Vec<f64> = bounds
             .iter()
             .map(|b| self.noise_fraction * (0.5 * (b.upper - b.lower)))
@@ -223,13 +237,17 @@ impl Stage for IlqrExploration {
             ("plan_iterations".to_string(), plan.iterations() as f64),
             ("mean_model_variance".to_string(), mean_variance),
             ("mean_noise_std".to_string(), noise_std_sum / ctx.steps as f64),
-            ("noise_decay".to_string(), self.decay),
+            ("noise_decay".to_string(), decay),
         ];
-        if self.last_mean_variance.is_some_and(|prev| mean_variance < prev) {
-            self.decay *= self.decay_factor;
+        let progress = &mut self.progress;
+        if progress
+            .last_mean_variance
+            .is_some_and(|prev| mean_variance < prev)
+        {
+            progress.decay = Some(decay * self.decay_factor);
         }
-        self.last_mean_variance = Some(mean_variance);
-        self.plans_made += 1;
+        progress.last_mean_variance = Some(mean_variance);
+        progress.plans_made += 1;
         ctx.shared.last_plan = Some(plan);
         let policy: Box<dyn Policy> = Box::new(policy);
         Ok(TrialOutput {
@@ -240,6 +258,16 @@ impl Stage for IlqrExploration {
             rollout_seconds,
             details,
         })
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::to_value(&self.progress).unwrap_or_default()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<()> {
+        self.progress = serde_json::from_value(state)
+            .map_err(|e| Error::invalid("IlqrExploration state", e.to_string()))?;
+        Ok(())
     }
 
     fn clone_stage(&self) -> Box<dyn Stage> {

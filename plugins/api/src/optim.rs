@@ -1,7 +1,7 @@
 //! Small, dependency-free optimisers on `Vec<f64>` parameters: L-BFGS (for GP
 //! hyperparameters) and Adam (the MC-PILCO reference's optimiser).
 //!
-//! argmin's math backends do not support nalgebra 0.35 (see rust-stack.md), and the
+//! argmin's math backends do not support nalgebra 0.35, and the
 //! problems here are small (tens of parameters) with cheap exact gradients, so an
 //! L-BFGS of our own with a backtracking Armijo line search is the cleanest choice.
 

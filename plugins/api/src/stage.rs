@@ -143,8 +143,10 @@ pub struct Preparation {
 /// One phase of an algorithm that interacts with the plant for some trials. An
 /// algorithm is a list of stages in the config (`[[stages]] type = "..."`).
 ///
-/// Stages are plugins and carry their own state across trials (serialised with them,
-/// so a resumed run continues where it stopped).
+/// A stage's serialised form is its settings only (what `check` prints and a run
+/// folder's `config.toml` holds). What it learns as it runs — plans made so far, a
+/// noise decay that falls — lives apart from the settings and crosses a resume
+/// through [`Stage::state`] and [`Stage::restore`], saved after every trial.
 ///
 /// A stage with `trials() == 0` works between trials instead (policy pretraining):
 /// the runner calls its [`Stage::prepare`] right before the first trial of the next
@@ -191,6 +193,20 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
 
     /// Runs one trial.
     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput>;
+
+    /// The stage's runtime state after a trial (JSON), for a resumed run; `null` for
+    /// a stage without state (the default).
+    fn state(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+
+    /// Continues from what [`Stage::state`] returned after the last finished trial.
+    /// Implementations should read the keys they know and ignore the rest (so the
+    /// state of an older version's stage, saved with its settings, still restores).
+    /// A no-op by default.
+    fn restore(&mut self, _state: serde_json::Value) -> Result<()> {
+        Ok(())
+    }
 
     /// A boxed copy, internal state included.
     fn clone_stage(&self) -> Box<dyn Stage>;

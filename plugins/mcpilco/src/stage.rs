@@ -31,9 +31,17 @@ pub struct McPilcoTrials {
     /// within the horizon; simulated past it, the particles that fall pay for it.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub particle_margin: f64,
-    /// Trials done so far (state).
-    #[serde(default)]
+    /// Trials done so far: runtime state, not a setting (never read from or written
+    /// to a config; crosses a resume through [`Stage::state`]).
+    #[serde(skip)]
     pub done: usize,
+}
+
+/// The runtime state of [`McPilcoTrials`] saved for a resume.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+#[serde(default)]
+struct TrialsDone {
+    done: usize,
 }
 
 fn default_trials() -> usize {
@@ -156,6 +164,17 @@ impl Stage for McPilcoTrials {
             rollout_seconds: start.elapsed().as_secs_f64(),
             details,
         })
+    }
+
+    fn state(&self) -> serde_json::Value {
+        serde_json::to_value(TrialsDone { done: self.done }).unwrap_or_default()
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<()> {
+        let TrialsDone { done } = serde_json::from_value(state)
+            .map_err(|e| Error::invalid("McPilcoTrials state", e.to_string()))?;
+        self.done = done;
+        Ok(())
     }
 
     fn clone_stage(&self) -> Box<dyn Stage> {
