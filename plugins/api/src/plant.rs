@@ -20,6 +20,61 @@ use crate::spec::SystemSpec;
 /// - `step` rejects inputs of the wrong length or with NaN, and saturates inputs
 ///   outside [`SystemSpec::input_bounds`];
 /// - a serde round trip gives a plant that produces the same rollouts.
+///
+/// # Example
+///
+/// A point mass on a frictionless rail (position, velocity; a force of ±1 N), stepped
+/// exactly under the zero-order hold, passing the conformance kit:
+///
+/// ```
+/// use ebpilco_api::spec::{Bounds, PositionVelocity, SystemSpec};
+/// use ebpilco_api::{Plant, Result};
+/// use serde::{Deserialize, Serialize};
+///
+/// #[derive(Debug, Clone, Serialize, Deserialize)]
+/// #[serde(deny_unknown_fields)]
+/// struct PointMass {
+///     mass: f64,
+///     #[serde(skip)]
+///     x: [f64; 2],
+/// }
+///
+/// #[typetag::serde]
+/// impl Plant for PointMass {
+///     fn spec(&self) -> SystemSpec {
+///         SystemSpec {
+///             state_names: vec!["p".into(), "p_dot".into()],
+///             input_names: vec!["force".into()],
+///             dt: 0.05,
+///             input_bounds: vec![Bounds::symmetric(1.0)],
+///             angles: vec![],
+///             position_velocity: vec![PositionVelocity { position: 0, velocity: 1 }],
+///             chain: None,
+///         }
+///     }
+///     fn reset(&mut self, x0: &[f64]) -> Result<()> {
+///         self.spec().check_state("PointMass reset", x0)?;
+///         self.x = [x0[0], x0[1]];
+///         Ok(())
+///     }
+///     fn state(&self) -> Vec<f64> {
+///         self.x.to_vec()
+///     }
+///     fn step(&mut self, u: &[f64]) -> Result<Vec<f64>> {
+///         let spec = self.spec();
+///         let mut f = [0.0];
+///         spec.saturate_input("PointMass input", u, &mut f)?;
+///         let (a, dt) = (f[0] / self.mass, spec.dt);
+///         self.x = [self.x[0] + self.x[1] * dt + 0.5 * a * dt * dt, self.x[1] + a * dt];
+///         Ok(self.x.to_vec())
+///     }
+///     fn clone_plant(&self) -> Box<dyn Plant> {
+///         Box::new(self.clone())
+///     }
+/// }
+///
+/// ebpilco_api::testing::check_plant(Box::new(PointMass { mass: 2.0, x: [0.0; 2] }));
+/// ```
 #[typetag::serde(tag = "type")]
 pub trait Plant: std::fmt::Debug + Send {
     /// Names, sample time, input bounds and structure of the system.

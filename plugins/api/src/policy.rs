@@ -184,6 +184,84 @@ pub struct PretrainReport {
 /// policy that is not differentiable say so.
 ///
 /// Batched arrays are row-major: `x` is `M × nx`, `u` is `M × nu`.
+///
+/// # Example
+///
+/// A linear state feedback `u = kᵀx` for one input, differentiable, passing the
+/// conformance kit (the tape keeps the batch's states for the reverse pass):
+///
+/// ```
+/// use ebpilco_api::{Dropout, Error, Policy, Result, Tape};
+/// use serde::{Deserialize, Serialize};
+///
+/// #[derive(Debug, Clone, Serialize, Deserialize)]
+/// struct Linear {
+///     gains: Vec<f64>,
+/// }
+///
+/// #[typetag::serde]
+/// impl Policy for Linear {
+///     fn act(&self, x: &[f64], _t: usize, u: &mut [f64]) -> Result<()> {
+///         ebpilco_api::error::check_vector("Linear state", x, self.gains.len())?;
+///         u[0] = self.gains.iter().zip(x).map(|(k, x)| k * x).sum();
+///         Ok(())
+///     }
+///     fn parameters(&self) -> Vec<f64> {
+///         self.gains.clone()
+///     }
+///     fn set_parameters(&mut self, theta: &[f64]) -> Result<()> {
+///         ebpilco_api::error::check_vector("Linear parameters", theta, self.gains.len())?;
+///         self.gains = theta.to_vec();
+///         Ok(())
+///     }
+///     fn new_tape(&self, _particles: usize) -> Result<Tape> {
+///         Ok(Box::new(Vec::<f64>::new()))
+///     }
+///     fn act_batch(
+///         &self,
+///         x: &[f64],
+///         t: usize,
+///         _dropout: Option<Dropout<'_>>,
+///         tape: &mut Tape,
+///         u: &mut [f64],
+///     ) -> Result<()> {
+///         let nx = self.gains.len();
+///         for (row, out) in x.chunks(nx).zip(u.iter_mut()) {
+///             self.act(row, t, std::slice::from_mut(out))?;
+///         }
+///         let kept = tape.downcast_mut::<Vec<f64>>();
+///         let kept = kept.ok_or_else(|| Error::invalid("Linear", "foreign tape"))?;
+///         kept.clear();
+///         kept.extend_from_slice(x);
+///         Ok(())
+///     }
+///     fn backward(
+///         &self,
+///         tape: &mut Tape,
+///         d_u: &[f64],
+///         d_x: &mut [f64],
+///         d_theta: &mut [f64],
+///     ) -> Result<()> {
+///         let x = tape.downcast_ref::<Vec<f64>>();
+///         let x = x.ok_or_else(|| Error::invalid("Linear", "foreign tape"))?;
+///         let nx = self.gains.len();
+///         for (p, &g) in d_u.iter().enumerate() {
+///             for i in 0..nx {
+///                 d_x[p * nx + i] += g * self.gains[i];
+///                 d_theta[i] += g * x[p * nx + i];
+///             }
+///         }
+///         Ok(())
+///     }
+///     fn clone_policy(&self) -> Box<dyn Policy> {
+///         Box::new(self.clone())
+///     }
+/// }
+///
+/// let mut policy = Linear { gains: vec![-1.0, -0.5] };
+/// let states = vec![vec![0.3, -0.1], vec![-1.2, 0.8]];
+/// ebpilco_api::testing::check_policy(&mut policy, &states, 1, 0);
+/// ```
 #[typetag::serde(tag = "type")]
 pub trait Policy: std::fmt::Debug + Send + Sync {
     /// Writes the input for measured state `x` at step `t` into `u`.
