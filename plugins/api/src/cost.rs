@@ -45,6 +45,76 @@ impl CostExpansion {
 /// MC-PILCO uses the batched value with its reverse-mode gradient; iLQR uses the
 /// quadratic expansion. The conformance kit ([`crate::testing::check_cost`]) checks
 /// every derivative against finite differences.
+///
+/// # Example
+///
+/// A quadratic regulator cost `c(x, u) = ½ q ‖x‖² + ½ r ‖u‖²`, passing the kit:
+///
+/// ```
+/// use ebpilco_api::spec::{Bounds, SystemSpec};
+/// use ebpilco_api::{Cost, CostExpansion, Result};
+/// use serde::{Deserialize, Serialize};
+///
+/// #[derive(Debug, Clone, Serialize, Deserialize)]
+/// struct Quadratic {
+///     q: f64,
+///     r: f64,
+/// }
+///
+/// #[typetag::serde]
+/// impl Cost for Quadratic {
+///     fn bind(&mut self, _spec: &SystemSpec) -> Result<()> {
+///         Ok(())
+///     }
+///     fn value(&self, x: &[f64], u: &[f64]) -> f64 {
+///         let sq = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>();
+///         0.5 * self.q * sq(x) + 0.5 * self.r * sq(u)
+///     }
+///     fn batch_backward(
+///         &self,
+///         x: &[f64],
+///         u: &[f64],
+///         d_c: &[f64],
+///         d_x: &mut [f64],
+///         d_u: &mut [f64],
+///     ) {
+///         let (nx, nu) = (x.len() / d_c.len(), u.len() / d_c.len());
+///         for (p, g) in d_c.iter().enumerate() {
+///             (0..nx).for_each(|i| d_x[p * nx + i] += g * self.q * x[p * nx + i]);
+///             (0..nu).for_each(|k| d_u[p * nu + k] += g * self.r * u[p * nu + k]);
+///         }
+///     }
+///     fn expand(&self, x: &[f64], u: &[f64]) -> CostExpansion {
+///         let (nx, nu) = (x.len(), u.len());
+///         let eye = |n: usize, s: f64| {
+///             (0..n * n).map(|k| if k % (n + 1) == 0 { s } else { 0.0 }).collect()
+///         };
+///         CostExpansion {
+///             value: self.value(x, u),
+///             c_x: x.iter().map(|v| self.q * v).collect(),
+///             c_u: u.iter().map(|v| self.r * v).collect(),
+///             c_xx: eye(nx, self.q),
+///             c_uu: eye(nu, self.r),
+///             c_ux: vec![0.0; nu * nx],
+///         }
+///     }
+///     fn clone_cost(&self) -> Box<dyn Cost> {
+///         Box::new(self.clone())
+///     }
+/// }
+///
+/// let spec = SystemSpec {
+///     state_names: vec!["p".into(), "p_dot".into()],
+///     input_names: vec!["force".into()],
+///     dt: 0.05,
+///     input_bounds: vec![Bounds::symmetric(1.0)],
+///     angles: vec![],
+///     position_velocity: vec![],
+///     chain: None,
+/// };
+/// let points = vec![(vec![0.3, -1.0], vec![0.5]), (vec![2.0, 0.1], vec![-0.2])];
+/// ebpilco_api::testing::check_cost(&Quadratic { q: 2.0, r: 0.1 }, &spec, &points);
+/// ```
 #[typetag::serde(tag = "type")]
 pub trait Cost: std::fmt::Debug + Send + Sync {
     /// Checks the cost's parameters against the system (dimensions, indices, link
