@@ -132,6 +132,100 @@ pub type Tape = Box<dyn Any + Send + Sync>;
 /// - `backward` is the exact vector-Jacobian product of `predict`'s `(mean, var)`;
 /// - a batch gives the same rows as single predictions;
 /// - a serde round trip of a fitted model predicts the same.
+///
+/// # Example
+///
+/// The exact model of a point mass on a rail (`p' = p + ṗ dt + ½ (u/m) dt²`,
+/// `ṗ' = ṗ + (u/m) dt`, no variance): it learns nothing from data, and passes the kit.
+///
+/// ```
+/// use ebpilco_api::model::{batch_rows, not_fitted};
+/// use ebpilco_api::spec::{Bounds, SystemSpec};
+/// use ebpilco_api::{DynamicsModel, FitReport, Observer, Result, Tape, Transitions};
+/// use serde::{Deserialize, Serialize};
+///
+/// #[derive(Debug, Clone, Serialize, Deserialize)]
+/// struct PointMassModel {
+///     mass: f64,
+///     spec: Option<SystemSpec>,
+/// }
+///
+/// #[typetag::serde]
+/// impl DynamicsModel for PointMassModel {
+///     fn fit(
+///         &mut self,
+///         spec: &SystemSpec,
+///         _data: &Transitions,
+///         _observer: &mut dyn Observer,
+///     ) -> Result<FitReport> {
+///         self.spec = Some(spec.clone());
+///         Ok(FitReport::default())
+///     }
+///     fn spec(&self) -> Option<&SystemSpec> {
+///         self.spec.as_ref()
+///     }
+///     fn learns_from_data(&self) -> bool {
+///         false
+///     }
+///     fn new_tape(&self, _particles: usize) -> Result<Tape> {
+///         Ok(Box::new(()))
+///     }
+///     fn predict(
+///         &self,
+///         x: &[f64],
+///         u: &[f64],
+///         _tape: &mut Tape,
+///         mean: &mut [f64],
+///         var: &mut [f64],
+///     ) -> Result<()> {
+///         let spec = self.spec.as_ref().ok_or_else(|| not_fitted("PointMassModel"))?;
+///         let m = batch_rows(spec, x, u, &[mean, var])?;
+///         let dt = spec.dt;
+///         for p in 0..m {
+///             let a = u[p] / self.mass;
+///             mean[2 * p] = x[2 * p] + x[2 * p + 1] * dt + 0.5 * a * dt * dt;
+///             mean[2 * p + 1] = x[2 * p + 1] + a * dt;
+///         }
+///         var.fill(0.0);
+///         Ok(())
+///     }
+///     fn backward(
+///         &self,
+///         _tape: &mut Tape,
+///         d_mean: &[f64],
+///         _d_var: &[f64],
+///         d_x: &mut [f64],
+///         d_u: &mut [f64],
+///     ) -> Result<()> {
+///         let dt = self.spec.as_ref().ok_or_else(|| not_fitted("PointMassModel"))?.dt;
+///         for p in 0..d_u.len() {
+///             let (gp, gv) = (d_mean[2 * p], d_mean[2 * p + 1]);
+///             d_x[2 * p] = gp;
+///             d_x[2 * p + 1] = gp * dt + gv;
+///             d_u[p] = (gp * 0.5 * dt * dt + gv * dt) / self.mass;
+///         }
+///         Ok(())
+///     }
+///     fn clone_model(&self) -> Box<dyn DynamicsModel> {
+///         Box::new(self.clone())
+///     }
+/// }
+///
+/// let spec = SystemSpec {
+///     state_names: vec!["p".into(), "p_dot".into()],
+///     input_names: vec!["force".into()],
+///     dt: 0.05,
+///     input_bounds: vec![Bounds::symmetric(1.0)],
+///     angles: vec![],
+///     position_velocity: vec![],
+///     chain: None,
+/// };
+/// let mut model = PointMassModel { mass: 2.0, spec: None };
+/// let mut quiet = ebpilco_api::observer::Silent;
+/// model.fit(&spec, &Transitions::default(), &mut quiet).unwrap();
+/// let points = vec![(vec![0.3, -1.0], vec![0.5]), (vec![2.0, 0.1], vec![-0.2])];
+/// ebpilco_api::testing::check_dynamics_model(&model, &points);
+/// ```
 #[typetag::serde(tag = "type")]
 pub trait DynamicsModel: std::fmt::Debug + Send + Sync {
     /// Learns from all transitions so far (re-initialising or warm-starting as the
