@@ -16,6 +16,49 @@ pub struct Progress<'a> {
 }
 
 /// Receives progress reports. Every method has a no-op default.
+///
+/// # Example
+///
+/// An observer that keeps the best value each solver reached, watching the shared
+/// L-BFGS minimise a quadratic:
+///
+/// ```
+/// use ebpilco_api::optim::{Lbfgs, Objective};
+/// use ebpilco_api::{Observer, Progress};
+///
+/// #[derive(Default)]
+/// struct Best(Vec<(&'static str, f64)>);
+///
+/// impl Observer for Best {
+///     fn progress(&mut self, p: &Progress<'_>) {
+///         match self.0.iter_mut().find(|(solver, _)| *solver == p.solver) {
+///             Some((_, best)) => *best = best.min(p.value),
+///             None => self.0.push((p.solver, p.value)),
+///         }
+///     }
+/// }
+///
+/// struct Bowl;
+/// impl Objective for Bowl {
+///     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+///         grad[0] = 2.0 * (x[0] - 3.0);
+///         grad[1] = 20.0 * x[1];
+///         (x[0] - 3.0).powi(2) + 10.0 * x[1] * x[1]
+///     }
+/// }
+///
+/// let lbfgs = Lbfgs {
+///     memory: 5,
+///     max_iterations: 100,
+///     gradient_tolerance: 1e-10,
+///     value_tolerance: 0.0,
+/// };
+/// let mut best = Best::default();
+/// let found = lbfgs.minimize(&mut Bowl, &[0.0, 1.0], "bowl", &mut best);
+/// assert!((found.x[0] - 3.0).abs() < 1e-6 && found.x[1].abs() < 1e-6);
+/// assert_eq!(best.0[0].0, "lbfgs");
+/// assert!(best.0[0].1 < 1e-10);
+/// ```
 pub trait Observer {
     /// Called once per solver iteration.
     fn progress(&mut self, _progress: &Progress<'_>) {}
