@@ -10,13 +10,17 @@
 //! | trait | what it is | implementations |
 //! |---|---|---|
 //! | [`Plant`] | the system being controlled ("the real robot") | `CartPoleOde`, `UrdfPlant` |
-//! | [`DynamicsModel`] | one-step dynamics with variance and derivatives | `SpeedIntegrationGp`, `FullStateGp`, `CartPoleOde` |
-//! | [`Cost`] | per-step cost with batched gradients and quadratic expansions | (costs crate) |
+//! | [`DynamicsModel`] | one-step dynamics with variance and derivatives | `SpeedIntegrationGp`, `FullStateGp`, `CartPoleOde`, `PlantModel` |
+//! | [`Cost`] | per-step cost with batched gradients and quadratic expansions | `SaturatingCost`, `TipCost`, `SumCost`, `IlqrCost` |
 //! | [`TrajectoryOptimizer`] | a locally optimal plan with feedback gains | `Ilqr` |
+//! | [`Policy`] | a controller; differentiable ones are optimised through the particles | `RbfPolicy`, `TimeVaryingLinear` |
+//! | [`Stage`] | one phase of a learning algorithm, run for some trials | `RandomExploration`, `IlqrExploration`, `PretrainPolicy`, `McPilcoTrials` |
 //!
-//! Solvers report through one [`Observer`] trait; [`optim`] has the shared L-BFGS and
-//! Adam. Later traits (policies, costs, optimisers and stages) are added here as their
-//! plugin crates arrive.
+//! Each trait's documentation has an example implementation that passes its check in
+//! the conformance kit. Solvers report through one [`Observer`] trait; [`optim`] has
+//! the shared L-BFGS and Adam, and [`particles`] the particle simulation of a policy on
+//! a model (with its reverse pass) that policy search, predictions and pretraining
+//! share.
 #![warn(missing_docs)]
 
 pub mod config;
