@@ -56,7 +56,7 @@ pub use spec::{Bounds, PositionVelocity, SystemSpec};
 pub use stage::{Preparation, Shared, Stage, Tables, TrialContext, TrialOutput};
 pub use trajectory::{Plan, TrajectoryOptimizer};
 
-/// Re-exported so that [`register_plugin!`] works in crates that do not depend on
+/// Re-exported so that [`register_plugin!`](crate::register_plugin) works in crates that do not depend on
 /// `inventory` themselves.
 #[doc(hidden)]
 pub use inventory;

@@ -1,7 +1,7 @@
 //! A registry of plugin types with a summary and an example table each.
 //!
 //! `typetag` keeps its own registry private, so every plugin also submits a
-//! [`PluginInfo`] with [`register_plugin!`]. `ebpilco plugins` lists them, and the root
+//! [`PluginInfo`] with [`register_plugin!`](crate::register_plugin). `ebpilco plugins` lists them, and the root
 //! crate's tests deserialise every example, which proves that each registered type is
 //! linked into the binaries and that its example stays valid.
 
@@ -53,7 +53,7 @@ macro_rules! register_plugin {
 /// value may come from a file in another folder, or from the command line (relative
 /// to the working directory); the composer makes the relative values of these keys
 /// absolute against their own origin before the plugin sees them. Register one with
-/// [`register_plugin!`]:
+/// [`register_plugin!`](crate::register_plugin):
 ///
 /// ```ignore
 /// ebpilco_api::register_plugin!(PathKeys { name: "UrdfPlant", keys: &["urdf"] });
