@@ -658,7 +658,15 @@ fn committed_aggregates_and_the_readme_tables_regenerate() {
             vec!["models/cartpole/results/variants".into()],
             "models/cartpole/results/variants",
         ),
+        (
+            vec!["models/cartpole/results/rapier".into()],
+            "models/cartpole/results/rapier",
+        ),
         (vec!["models/pendubot/results".into()], "models/pendubot/results"),
+        (
+            vec!["models/pendubot/variants/results".into()],
+            "models/pendubot/variants/results",
+        ),
     ];
     for (k, (inputs, committed)) in cases.iter().enumerate() {
         let out = tmp.path().join(format!("case{k}"));
