@@ -65,6 +65,14 @@ impl Plant for DampedPendulum {
     }
 }
 
+// What `ebpilco plugins` lists for it, with a table that builds it.
+ebpilco::api::register_plugin!(ebpilco::api::PluginInfo {
+    kind: "plant",
+    name: "DampedPendulum",
+    summary: "a torque-driven damped pendulum (example)",
+    example: "type = \"DampedPendulum\"\nomega2 = 19.6\ndamping = 0.1",
+});
+
 fn main() {
     // Panics with the first broken contract; in a crate this is a #[test].
     check_plant(Box::new(DampedPendulum {
@@ -73,4 +81,12 @@ fn main() {
         state: [0.0; 2],
     }));
     println!("DampedPendulum passes ebpilco_api::testing::check_plant");
+
+    // A config's [plant] table builds it, as it builds the plants that ship with ebpilco.
+    let info = ebpilco::api::registry::registered()
+        .into_iter()
+        .find(|p| p.name == "DampedPendulum")
+        .expect("registered");
+    let plant: Box<dyn Plant> = toml::from_str(info.example).expect("the example table builds it");
+    println!("[plant] {} builds {plant:?}", info.example.replace('\n', "; "));
 }
