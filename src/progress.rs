@@ -71,13 +71,15 @@ impl Observer for ProgressLine {
     }
 
     fn message(&mut self, text: &str) {
-        if text.starts_with("trial ") || text.starts_with("resuming") {
-            self.phase = text.to_string();
-            self.bar.set_message(self.phase.clone());
-        }
         if self.every.is_some() {
             self.keep(text);
         }
+    }
+
+    fn phase(&mut self, text: &str) {
+        self.phase = text.to_string();
+        self.bar.set_message(self.phase.clone());
+        self.message(text);
     }
 
     fn warning(&mut self, text: &str) {

@@ -187,7 +187,7 @@ impl Runner {
         if next > 0 && next >= self.total_trials() {
             observer.message(&format!("the run is finished ({next} trials): nothing to do"));
         } else if next > 0 {
-            observer.message(&format!("resuming after {next} complete trial(s)"));
+            observer.phase(&format!("resuming after {next} complete trial(s)"));
         } else {
             // A fresh run, or a resume with no complete trial to continue from (a run
             // killed during its first trial): start as new.
@@ -241,7 +241,7 @@ impl Runner {
                             prepared.details.extend(done.details);
                         }
                     }
-                    observer.message(&format!("trial {} of {total}: {name}", trial + 1));
+                    observer.phase(&format!("trial {} of {total}: {name}", trial + 1));
                     let mut rng = trial_rng(self.config.seed, trial);
                     let mut output =
                         stages[s].run_trial(self.context(trial, &data, &mut rng, observer, &mut shared))?;

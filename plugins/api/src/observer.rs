@@ -62,8 +62,13 @@ pub struct Progress<'a> {
 pub trait Observer {
     /// Called once per solver iteration.
     fn progress(&mut self, _progress: &Progress<'_>) {}
-    /// Called with a free-form message (a phase starting, a fit summary).
+    /// Called with a free-form message (a fit summary, a plan's cost).
     fn message(&mut self, _text: &str) {}
+    /// Called when a new phase of the run begins (a trial, a resume), named by `text`;
+    /// the reports that follow belong to it. By default a [`Self::message`].
+    fn phase(&mut self, text: &str) {
+        self.message(text);
+    }
     /// Called when a solver finished but its result is likely not what the user
     /// wants (a GP that explains its data as noise, say). Terminal observers show
     /// these always, not only when logging.
