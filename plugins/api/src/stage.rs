@@ -152,6 +152,97 @@ pub struct Preparation {
 /// the runner calls its [`Stage::prepare`] right before the first trial of the next
 /// stage that has trials, and books its time and details on that trial — so the
 /// trial's wall-clock includes it and a run resumed before that trial repeats it.
+///
+/// # Example
+///
+/// A stage that pushes with the largest input for its trials (an exploration that
+/// needs no model), run for one trial on a point mass on a rail (as in [`crate::Plant`]'s
+/// example):
+///
+/// ```
+/// use ebpilco_api::rollout::{closed_loop, sample_x0};
+/// use ebpilco_api::{Error, Result, RolloutSettings, Shared, Stage, Tables, Transitions};
+/// use ebpilco_api::{TrialContext, TrialOutput};
+/// use rand::SeedableRng;
+/// use serde::{Deserialize, Serialize};
+/// # use ebpilco_api::spec::{Bounds, PositionVelocity, SystemSpec};
+/// # use ebpilco_api::Plant;
+/// # #[derive(Debug, Clone, Serialize, Deserialize)]
+/// # struct Rail { #[serde(skip)] x: [f64; 2] }
+/// # #[typetag::serde]
+/// # impl Plant for Rail {
+/// #     fn spec(&self) -> SystemSpec {
+/// #         SystemSpec { state_names: vec!["p".into(), "p_dot".into()], input_names: vec!["f".into()],
+/// #             dt: 0.05, input_bounds: vec![Bounds::symmetric(1.0)], angles: vec![],
+/// #             position_velocity: vec![PositionVelocity { position: 0, velocity: 1 }], chain: None }
+/// #     }
+/// #     fn reset(&mut self, x0: &[f64]) -> Result<()> { self.x = [x0[0], x0[1]]; Ok(()) }
+/// #     fn state(&self) -> Vec<f64> { self.x.to_vec() }
+/// #     fn step(&mut self, u: &[f64]) -> Result<Vec<f64>> {
+/// #         let (a, dt) = (u[0].clamp(-1.0, 1.0), 0.05);
+/// #         self.x = [self.x[0] + self.x[1] * dt + 0.5 * a * dt * dt, self.x[1] + a * dt];
+/// #         Ok(self.x.to_vec())
+/// #     }
+/// #     fn clone_plant(&self) -> Box<dyn Plant> { Box::new(self.clone()) }
+/// # }
+///
+/// #[derive(Debug, Clone, Serialize, Deserialize)]
+/// #[serde(deny_unknown_fields)]
+/// struct FullThrottle {
+///     trials: usize,
+/// }
+///
+/// #[typetag::serde]
+/// impl Stage for FullThrottle {
+///     fn trials(&self) -> usize {
+///         self.trials
+///     }
+///     fn check(&self, _tables: Tables) -> Result<()> {
+///         match self.trials {
+///             0 => Err(Error::invalid("FullThrottle", "trials must be at least 1")),
+///             _ => Ok(()),
+///         }
+///     }
+///     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {
+///         let upper: Vec<f64> = ctx.spec.input_bounds.iter().map(|b| b.upper).collect();
+///         let mean = ctx.rollout.mean(&ctx.plant.rest_state());
+///         let x0 = sample_x0(&mean, ctx.rollout.x0_var, ctx.rng)?;
+///         let noise = ctx.rollout.noise_std;
+///         let rollout = closed_loop(ctx.plant, &x0, ctx.steps, noise, ctx.rng, |_, _, _| Ok(upper.clone()))?;
+///         Ok(TrialOutput { rollout, ..Default::default() })
+///     }
+///     fn clone_stage(&self) -> Box<dyn Stage> {
+///         Box::new(self.clone())
+///     }
+/// }
+///
+/// // A config's `[[stages]]` table builds it; `check` refuses bad settings.
+/// let mut stage: Box<dyn Stage> = toml::from_str("type = \"FullThrottle\"\ntrials = 2").unwrap();
+/// stage.check(Tables::default()).unwrap();
+///
+/// let mut plant = Rail { x: [0.0; 2] };
+/// let spec = plant.spec();
+/// let rollout = RolloutSettings { horizon: 1.0, x0_var: 0.0, ..Default::default() };
+/// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+/// let ctx = TrialContext {
+///     trial: 0,
+///     spec: &spec,
+///     plant: &mut plant,
+///     model: None,
+///     optimizer: None,
+///     cost: None,
+///     data: &Transitions::default(),
+///     rollout: &rollout,
+///     steps: 20,
+///     rng: &mut rng,
+///     observer: &mut ebpilco_api::observer::Silent,
+///     shared: &mut Shared::default(),
+/// };
+/// let out = stage.run_trial(ctx).unwrap();
+/// // Pushed at 1 m/s² for 1 s from rest: 0.5 m and 1 m/s.
+/// let last = &out.rollout.true_states[20];
+/// assert!((last[0] - 0.5).abs() < 1e-12 && (last[1] - 1.0).abs() < 1e-12, "{last:?}");
+/// ```
 #[typetag::serde(tag = "type")]
 pub trait Stage: std::fmt::Debug + Send + Sync {
     /// How many trials the stage runs (0: it only prepares, see [`Stage::prepare`]).
