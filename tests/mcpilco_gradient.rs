@@ -103,8 +103,9 @@ fn gradient_error(
     e
 }
 
-#[test]
-fn particle_gradient_matches_finite_differences() {
+/// A GP fitted on one random cart-pole rollout, the 10-basis policy and MC-PILCO's
+/// saturating cost on the cart-pole.
+fn cartpole() -> (SpeedIntegrationGp, RbfPolicy, Box<dyn Cost>) {
     let mut plant = CartPoleOde::default();
     let spec = Plant::spec(&plant);
     let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
@@ -112,6 +113,12 @@ fn particle_gradient_matches_finite_differences() {
     model.fit(&spec, &data, &mut Silent).unwrap();
     let policy = policy(&spec);
     let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
+    (model, policy, cost)
+}
+
+#[test]
+fn particle_gradient_matches_finite_differences() {
+    let (model, policy, cost) = cartpole();
     for (dropout, noise, model_noise) in [
         (0.0, 0.0, false),
         (0.25, 0.0, false),
@@ -167,13 +174,7 @@ fn pendubot_particle_gradient_matches_finite_differences() {
 /// rollout cannot do (dropout, a reverse pass) is an error.
 #[test]
 fn forward_only_particles_match_the_optimisers() {
-    let mut plant = CartPoleOde::default();
-    let spec = Plant::spec(&plant);
-    let data = ebpilco::synthetic::random_rollouts(&mut plant, 1, 60, 0.01, 0.01, 5).unwrap();
-    let mut model = SpeedIntegrationGp::default();
-    model.fit(&spec, &data, &mut Silent).unwrap();
-    let policy = policy(&spec);
-    let cost: Box<dyn Cost> = serde_json::from_str(r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#).unwrap();
+    let (model, policy, cost) = cartpole();
     let cost = cost.as_ref();
     let sim = |cost, x0_var| Simulation {
         model: &model,

@@ -54,20 +54,27 @@ fn ilqr_on_the_true_model_swings_up() {
     assert_eq!(gains.lines().count(), 1 + 60);
 }
 
+/// `ebpilco run` of the cart-pole GP-iLQR config, seed 3, into `out` (with `extra`).
+fn gp_ilqr_seed3(out: &Path, extra: &[&str]) -> String {
+    let mut args = vec![
+        "run",
+        "models/cartpole/gp-ilqr.toml",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    ok(&ebpilco(&args))
+}
+
 /// Kills a GP-iLQR run once three trials are on disk, resumes it, and compares with
 /// an uninterrupted run of the same seed: every later trial must be identical.
 #[test]
 fn a_killed_run_resumes_to_the_same_result() {
     let dir = tempfile::tempdir().unwrap();
     let (full, killed) = (dir.path().join("full"), dir.path().join("killed"));
-    ok(&ebpilco(&[
-        "run",
-        "models/cartpole/gp-ilqr.toml",
-        "--seed",
-        "3",
-        "--out",
-        full.to_str().unwrap(),
-    ]));
+    gp_ilqr_seed3(&full, &[]);
 
     let mut child = Command::new(env!("CARGO_BIN_EXE_ebpilco"))
         .args([
@@ -98,15 +105,7 @@ fn a_killed_run_resumes_to_the_same_result() {
         .count();
     assert!((3..6).contains(&done), "killed after {done} trials");
 
-    let text = ok(&ebpilco(&[
-        "run",
-        "models/cartpole/gp-ilqr.toml",
-        "--seed",
-        "3",
-        "--out",
-        killed.to_str().unwrap(),
-        "--resume",
-    ]));
+    let text = gp_ilqr_seed3(&killed, &["--resume"]);
     assert!(text.contains("6 trial(s)"), "{text}");
     let (a, b) = (summary(&full), summary(&killed));
     assert_eq!(a["seed"], 3);
@@ -175,15 +174,7 @@ fn a_killed_run_resumes_to_the_same_result() {
     object.remove("stage_states");
     object.insert("stages".into(), serde_json::Value::Array(stages));
     std::fs::write(&state_file, serde_json::to_string(&state).unwrap()).unwrap();
-    ok(&ebpilco(&[
-        "run",
-        "models/cartpole/gp-ilqr.toml",
-        "--seed",
-        "3",
-        "--out",
-        legacy.to_str().unwrap(),
-        "--resume",
-    ]));
+    gp_ilqr_seed3(&legacy, &["--resume"]);
     for t in 3..6 {
         let name = format!("trial_{t:03}/rollout.json");
         assert_eq!(
