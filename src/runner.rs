@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ebpilco_api::{
-    Cost, DynamicsModel, Error, Observer, Preparation, Result, Rollout, Shared, Stage, SystemSpec,
+    Cost, Details, DynamicsModel, Error, Observer, Preparation, Result, Rollout, Shared, Stage, SystemSpec,
     TrajectoryOptimizer, Transitions, TrialContext, TrialOutput,
 };
 use rand::SeedableRng;
@@ -54,7 +54,7 @@ pub struct TrialSummary {
     pub rollout_seconds: f64,
     /// Stage-specific numbers.
     #[serde(default)]
-    pub details: Vec<(String, f64)>,
+    pub details: Details,
 }
 
 /// `summary.json`.

@@ -1,7 +1,8 @@
 //! MC-PILCO's divergence guards: an optimisation that drives the particle cost up
 //! ends with the parameters of its best step when `revert_ratio` is on, and with its
 //! last parameters (the reference) when it is off; with `backtrack_ratio` it goes
-//! back to its best parameters at the first step that exceeds the ratio.
+//! back to its best parameters at the first step that exceeds the ratio; with
+//! `accept_particles` it ends with its start unless its end costs less on common draws.
 
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
@@ -189,4 +190,43 @@ fn the_cliff_guard_goes_back_to_the_best_step_and_leaves_a_descent_alone() {
     let (_, guarded) = optimize(&with(0.01, 60, 1.1), &initial, &model, saturating.as_ref(), &spec);
     assert_eq!(guarded.backtracks, 0);
     assert_eq!(guarded.costs, plain.costs);
+}
+
+#[test]
+fn the_acceptance_test_keeps_the_start_unless_the_end_costs_less_on_common_draws() {
+    let (model, initial, spec, saturating) = setup();
+    let uphill = UphillCost {
+        inner: saturating.clone_cost(),
+    };
+    let with = |lr: f64, steps: usize, accept: usize| McPilco {
+        accept_particles: accept,
+        ..settings(lr, steps, 0.0)
+    };
+
+    // A climb: the test returns to the start, bit for bit; the steps are those of
+    // the run without the test.
+    let (_, plain) = optimize(&with(0.05, 100, 0), &initial, &model, &uphill, &spec);
+    assert_eq!(plain.acceptance, None);
+    let (kept, on) = optimize(&with(0.05, 100, 200), &initial, &model, &uphill, &spec);
+    assert_eq!(on.costs, plain.costs);
+    let a = on.acceptance.expect("the test must run");
+    assert!(a.kept_start() && a.end_cost > 1.2 * a.start_cost, "{a:?}");
+    assert_eq!(kept.parameters(), initial.parameters());
+    assert!(on.stop.contains("kept the start"), "{}", on.stop);
+
+    // A descent: it keeps the end, which is the unguarded run's last parameters.
+    let (last, _) = optimize(&with(0.01, 60, 0), &initial, &model, saturating.as_ref(), &spec);
+    let (accepted, on) = optimize(&with(0.01, 60, 200), &initial, &model, saturating.as_ref(), &spec);
+    let a = on.acceptance.expect("the test must run");
+    assert!(!a.kept_start() && a.end_cost < a.start_cost, "{a:?}");
+    assert_eq!(accepted.parameters(), last.parameters());
+
+    // The two costs are of common draws: with no step taken, end and start are the
+    // same parameters and cost the same to the last bit (independent draws of 200
+    // particles would differ).
+    let (same, none) = optimize(&with(0.01, 0, 200), &initial, &model, saturating.as_ref(), &spec);
+    let c = none.acceptance.unwrap();
+    assert_eq!(c.start_cost, c.end_cost);
+    assert!(c.kept_start());
+    assert_eq!(same.parameters(), initial.parameters());
 }

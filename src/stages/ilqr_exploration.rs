@@ -4,7 +4,8 @@ use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
 use ebpilco_api::{
-    Error, PluginInfo, Policy, Result, Stage, Tables, TrialContext, TrialOutput, register_plugin,
+    Details, Error, PluginInfo, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
+    register_plugin,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand::RngExt;
@@ -89,6 +90,43 @@ impl Default for IlqrExploration {
             until_success: false,
             progress: ExplorationState::default(),
         }
+    }
+}
+
+/// One [`IlqrExploration`] trial, as stored in its `metrics.json`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IlqrTrialMetrics {
+    /// The plan's cost on the model.
+    pub plan_cost: f64,
+    /// iLQR iterations of the plan.
+    pub plan_iterations: usize,
+    /// The mean over the trial's steps of the model's total predictive variance `σ²_tot`.
+    pub mean_model_variance: f64,
+    /// The mean over the trial's steps of the exploration noise std (input units).
+    pub mean_noise_std: f64,
+    /// The noise decay `a` the trial used.
+    pub noise_decay: f64,
+}
+
+impl TrialMetrics for IlqrTrialMetrics {
+    fn entries(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("plan_cost", Some(self.plan_cost)),
+            ("plan_iterations", Some(self.plan_iterations as f64)),
+            ("mean_model_variance", Some(self.mean_model_variance)),
+            ("mean_noise_std", Some(self.mean_noise_std)),
+            ("noise_decay", Some(self.noise_decay)),
+        ]
+    }
+
+    fn from_details(d: &Details) -> Option<Self> {
+        Some(IlqrTrialMetrics {
+            plan_cost: d.get("plan_cost")?,
+            plan_iterations: d.get("plan_iterations")? as usize,
+            mean_model_variance: d.get("mean_model_variance")?,
+            mean_noise_std: d.get("mean_noise_std")?,
+            noise_decay: d.get("noise_decay")?,
+        })
     }
 }
 
@@ -232,13 +270,13 @@ impl Stage for IlqrExploration {
         let rollout_seconds = start.elapsed().as_secs_f64();
 
         let mean_variance = variance_sum / ctx.steps as f64;
-        let details = vec![
-            ("plan_cost".to_string(), plan.cost()),
-            ("plan_iterations".to_string(), plan.iterations() as f64),
-            ("mean_model_variance".to_string(), mean_variance),
-            ("mean_noise_std".to_string(), noise_std_sum / ctx.steps as f64),
-            ("noise_decay".to_string(), decay),
-        ];
+        let metrics = IlqrTrialMetrics {
+            plan_cost: plan.cost(),
+            plan_iterations: plan.iterations(),
+            mean_model_variance: mean_variance,
+            mean_noise_std: noise_std_sum / ctx.steps as f64,
+            noise_decay: decay,
+        };
         let progress = &mut self.progress;
         if progress
             .last_mean_variance
@@ -256,7 +294,7 @@ impl Stage for IlqrExploration {
             fit_seconds,
             optimize_seconds,
             rollout_seconds,
-            details,
+            details: Details::of(&metrics),
         })
     }
 

@@ -5,6 +5,6 @@ mod ilqr_exploration;
 mod pretrain;
 mod random;
 
-pub use ilqr_exploration::{ExplorationState, IlqrExploration};
-pub use pretrain::{PretrainChoice, PretrainPolicy, simulate_on_model};
+pub use ilqr_exploration::{ExplorationState, IlqrExploration, IlqrTrialMetrics};
+pub use pretrain::{PretrainChoice, PretrainMetrics, PretrainPolicy, simulate_on_model};
 pub use random::RandomExploration;

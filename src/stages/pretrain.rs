@@ -3,8 +3,8 @@
 use std::time::Instant;
 
 use ebpilco_api::{
-    BayesianPretrain, Demonstrations, DynamicsModel, Error, PluginInfo, Policy, Preparation, PretrainMethod,
-    Result, Stage, Tables, TrialContext, TrialOutput, register_plugin,
+    BayesianPretrain, Demonstrations, Details, DynamicsModel, Error, PluginInfo, Policy, Preparation,
+    PretrainMethod, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput, register_plugin,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand_chacha::ChaCha8Rng;
@@ -98,6 +98,53 @@ pub fn simulate_on_model(
     Ok(demos)
 }
 
+/// What [`PretrainPolicy`] did, booked on the next trial's `metrics.json` (names
+/// prefixed `pretrain_`, or `replan_` for the replan).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PretrainMetrics {
+    /// Demonstration points (visited states) fitted.
+    pub points: usize,
+    /// The fitted policy's input RMSE on them (input units).
+    pub input_rmse: f64,
+    /// The fit's final objective.
+    pub objective: f64,
+    /// The fit's iterations.
+    pub iterations: usize,
+    /// Seconds the fit took.
+    pub seconds: f64,
+    /// With `replan = true`: the replan's cost on the model and its iterations.
+    pub replan: Option<(f64, usize)>,
+}
+
+impl TrialMetrics for PretrainMetrics {
+    fn entries(&self) -> Vec<(&'static str, Option<f64>)> {
+        vec![
+            ("pretrain_points", Some(self.points as f64)),
+            ("pretrain_input_rmse", Some(self.input_rmse)),
+            ("pretrain_objective", Some(self.objective)),
+            ("pretrain_iterations", Some(self.iterations as f64)),
+            ("pretrain_seconds", Some(self.seconds)),
+            ("replan_cost", self.replan.map(|(c, _)| c)),
+            ("replan_iterations", self.replan.map(|(_, k)| k as f64)),
+        ]
+    }
+
+    fn from_details(d: &Details) -> Option<Self> {
+        let replan = match (d.get("replan_cost"), d.get("replan_iterations")) {
+            (Some(c), Some(k)) => Some((c, k as usize)),
+            _ => None,
+        };
+        Some(PretrainMetrics {
+            points: d.get("pretrain_points")? as usize,
+            input_rmse: d.get("pretrain_input_rmse")?,
+            objective: d.get("pretrain_objective")?,
+            iterations: d.get("pretrain_iterations")? as usize,
+            seconds: d.get("pretrain_seconds")?,
+            replan,
+        })
+    }
+}
+
 #[typetag::serde]
 impl Stage for PretrainPolicy {
     fn trials(&self) -> usize {
@@ -159,7 +206,7 @@ impl Stage for PretrainPolicy {
 
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
-        let mut details = Vec::new();
+        let mut replan_metrics = None;
         let replanned;
         let plan = if self.replan {
             let cost = ctx.cost.ok_or_else(|| {
@@ -172,8 +219,7 @@ impl Stage for PretrainPolicy {
                 replanned.iterations(),
                 replanned.stop
             ));
-            details.push(("replan_cost".to_string(), replanned.cost()));
-            details.push(("replan_iterations".to_string(), replanned.iterations() as f64));
+            replan_metrics = Some((replanned.cost(), replanned.iterations()));
             &replanned
         } else {
             plan
@@ -206,16 +252,14 @@ impl Stage for PretrainPolicy {
         Ok(Preparation {
             fit_seconds,
             optimize_seconds: start.elapsed().as_secs_f64(),
-            details: [
-                ("pretrain_points".into(), report.points as f64),
-                ("pretrain_input_rmse".into(), report.input_rmse),
-                ("pretrain_objective".into(), report.objective),
-                ("pretrain_iterations".into(), report.iterations as f64),
-                ("pretrain_seconds".into(), report.seconds),
-            ]
-            .into_iter()
-            .chain(details)
-            .collect(),
+            details: Details::of(&PretrainMetrics {
+                points: report.points,
+                input_rmse: report.input_rmse,
+                objective: report.objective,
+                iterations: report.iterations,
+                seconds: report.seconds,
+                replan: replan_metrics,
+            }),
         })
     }
 

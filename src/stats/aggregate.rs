@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Result;
+use ebpilco_mcpilco::McPilcoTrialMetrics;
 use serde::Serialize;
 
 use super::discover::RunRecord;
@@ -136,7 +137,7 @@ impl RunStats {
             .map(|t| TrialOutcome {
                 cost: t.cost,
                 success: t.success,
-                optimization_steps: detail(t, OPTIMIZATION_STEPS),
+                optimization_steps: policy_search(t).map(|m| m.optimization_steps as f64),
             })
             .collect();
         RunStats {
@@ -152,14 +153,9 @@ impl RunStats {
     }
 }
 
-/// The detail key MC-PILCO trials book their optimisation steps under.
-const OPTIMIZATION_STEPS: &str = "optimization_steps";
-/// The detail key of the policy's particle cost before optimisation.
-const INITIAL_PARTICLE_COST: &str = "initial_particle_cost";
-
-/// A stage-specific number of a trial, if it reported it.
-fn detail(trial: &TrialSummary, key: &str) -> Option<f64> {
-    trial.details.iter().find(|(k, _)| k == key).map(|(_, v)| *v)
+/// A policy-search trial's metrics, if the trial was one.
+fn policy_search(trial: &TrialSummary) -> Option<McPilcoTrialMetrics> {
+    trial.details.read::<McPilcoTrialMetrics>()
 }
 
 /// The statistics of every method.
@@ -186,10 +182,10 @@ fn summarize(method: &str, runs: &[RunRecord]) -> MethodSummary {
         .filter_map(|t| {
             let costs: Vec<f64> = complete.iter().map(|r| r.trials[t].cost).collect();
             let successes = complete.iter().filter(|r| r.trials[t].success).count();
-            let over_seeds = |key: &str| {
+            let over_seeds = |value: fn(&McPilcoTrialMetrics) -> f64| {
                 let values: Vec<f64> = complete
                     .iter()
-                    .filter_map(|r| detail(&r.trials[t], key))
+                    .filter_map(|r| policy_search(&r.trials[t]).as_ref().map(value))
                     .collect();
                 Distribution::of(&values)
             };
@@ -199,8 +195,8 @@ fn summarize(method: &str, runs: &[RunRecord]) -> MethodSummary {
                 successes,
                 success_rate: successes as f64 / complete.len() as f64,
                 cost: Distribution::of(&costs)?,
-                optimization_steps: over_seeds(OPTIMIZATION_STEPS),
-                initial_particle_cost: over_seeds(INITIAL_PARTICLE_COST),
+                optimization_steps: over_seeds(|m| m.optimization_steps as f64),
+                initial_particle_cost: over_seeds(|m| m.initial_particle_cost),
             })
         })
         .collect();
@@ -241,8 +237,9 @@ pub fn write(agg: &Aggregate, out: &Path) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ebpilco_api::Details;
 
-    fn trial(trial: usize, stage: &str, cost: f64, details: &[(&str, f64)]) -> TrialSummary {
+    fn trial(trial: usize, stage: &str, cost: f64, details: Details) -> TrialSummary {
         TrialSummary {
             trial,
             stage: stage.into(),
@@ -252,8 +249,22 @@ mod tests {
             fit_seconds: 0.0,
             optimize_seconds: 1.0,
             rollout_seconds: 0.0,
-            details: details.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            details,
         }
+    }
+
+    fn search(steps: usize, initial: f64) -> Details {
+        Details::of(&McPilcoTrialMetrics {
+            optimization_steps: steps,
+            initial_particle_cost: initial,
+            final_particle_cost: initial / 2.0,
+            final_particle_cost_std: 1.0,
+            reinitializations: 0,
+            reverted_to: None,
+            particle_steps: None,
+            backtracks: 0,
+            acceptance: None,
+        })
     }
 
     /// Optimisation steps and initial particle costs are summarised per trial over
@@ -261,32 +272,27 @@ mod tests {
     /// (exploration) have none, and incomplete runs do not count.
     #[test]
     fn optimisation_steps_are_summarised_per_trial_and_run() {
-        let run = |seed: u64, steps: f64, initial: f64| {
+        let run = |seed: u64, steps: usize, initial: f64| {
             RunRecord::from_trials(
                 seed,
                 vec![
-                    trial(0, "IlqrExploration", 50.0, &[("plan_cost", 5.0)]),
                     trial(
-                        1,
-                        "McPilcoTrials",
-                        15.0,
-                        &[(OPTIMIZATION_STEPS, steps), (INITIAL_PARTICLE_COST, initial)],
+                        0,
+                        "IlqrExploration",
+                        50.0,
+                        [("plan_cost", 5.0)].into_iter().collect(),
                     ),
-                    trial(2, "McPilcoTrials", 15.0, &[(OPTIMIZATION_STEPS, 604.0)]),
+                    trial(1, "McPilcoTrials", 15.0, search(steps, initial)),
+                    trial(2, "McPilcoTrials", 15.0, search(604, 7.0)),
                 ],
                 3,
             )
         };
-        let mut incomplete = run(4, 1.0, 1.0);
+        let mut incomplete = run(4, 1, 1.0);
         incomplete.trials.truncate(2);
         let methods = BTreeMap::from([(
             "m".to_string(),
-            vec![
-                run(1, 600.0, 8.0),
-                run(2, 1000.0, 40.0),
-                run(3, 800.0, 9.0),
-                incomplete,
-            ],
+            vec![run(1, 600, 8.0), run(2, 1000, 40.0), run(3, 800, 9.0), incomplete],
         )]);
         let m = &aggregate(&methods).methods[0];
         assert_eq!(m.seeds, vec![1, 2, 3]);
@@ -299,7 +305,8 @@ mod tests {
         // numpy.percentile([600, 800, 1000], 5) = 620.
         assert!((steps.p5 - 620.0).abs() < 1e-9, "{steps:?}");
         assert_eq!(m.per_trial[1].initial_particle_cost.as_ref().unwrap().median, 9.0);
-        assert_eq!(m.per_trial[2].initial_particle_cost, None);
+        assert_eq!(m.per_trial[2].initial_particle_cost.as_ref().unwrap().median, 7.0);
+        assert_eq!(m.per_trial[0].initial_particle_cost, None);
         let totals: Vec<f64> = m.runs.iter().map(|r| r.optimization_steps).collect();
         assert_eq!(totals, vec![1204.0, 1604.0, 1404.0]);
         let md = crate::stats::markdown::render(&aggregate(&methods));

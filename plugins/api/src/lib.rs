@@ -20,7 +20,7 @@
 //! the conformance kit. Solvers report through one [`Observer`] trait; [`optim`] has
 //! the shared L-BFGS and Adam, and [`particles`] the particle simulation of a policy on
 //! a model (with its reverse pass) that policy search, predictions and pretraining
-//! share.
+//! share. A stage reports its per-trial numbers as typed [`metrics`].
 #![warn(missing_docs)]
 
 pub mod config;
@@ -30,6 +30,7 @@ pub mod error;
 pub mod fastexp;
 pub mod kinematics;
 pub mod memory;
+pub mod metrics;
 pub mod model;
 pub mod observer;
 pub mod optim;
@@ -46,6 +47,7 @@ pub mod trajectory;
 
 pub use cost::{Cost, CostExpansion};
 pub use error::{Error, Result};
+pub use metrics::{Details, TrialMetrics};
 pub use model::{DynamicsModel, FitReport, Linearization, Tape, Transitions};
 pub use observer::{Observer, Progress};
 pub use plant::{Plant, rollout};

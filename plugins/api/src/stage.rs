@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cost::Cost;
 use crate::error::Result;
+use crate::metrics::Details;
 use crate::model::{DynamicsModel, Transitions};
 use crate::observer::Observer;
 use crate::plant::Plant;
@@ -124,8 +125,9 @@ pub struct TrialOutput {
     pub optimize_seconds: f64,
     /// Seconds spent on the plant.
     pub rollout_seconds: f64,
-    /// Stage-specific numbers for the trial's metrics (e.g. the exploration noise).
-    pub details: Vec<(String, f64)>,
+    /// Stage-specific numbers for the trial's metrics, written from the stage's typed
+    /// metrics ([`Details::of`]; e.g. the exploration noise).
+    pub details: Details,
 }
 
 /// What a stage without trials of its own did before the next trial (see
@@ -136,8 +138,9 @@ pub struct Preparation {
     pub fit_seconds: f64,
     /// Seconds spent optimising.
     pub optimize_seconds: f64,
-    /// Numbers for the next trial's metrics (prefixed by the stage, e.g. `pretrain_rmse`).
-    pub details: Vec<(String, f64)>,
+    /// Numbers for the next trial's metrics (prefixed by the stage, e.g. `pretrain_rmse`),
+    /// written from the stage's typed metrics ([`Details::of`]).
+    pub details: Details,
 }
 
 /// One phase of an algorithm that interacts with the plant for some trials. An

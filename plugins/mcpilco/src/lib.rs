@@ -7,13 +7,15 @@
 //! one reverse pass through cost, sampling, model and policy. [`ParallelStep`] splits
 //! the particles into blocks run in parallel; [`McPilco`] optimises a policy with Adam on it, with
 //! the reference's monitoring signal, learning-rate and dropout schedule and NaN
-//! handling; [`McPilcoTrials`] is its stage.
+//! handling; [`McPilcoTrials`] is its stage, reporting [`McPilcoTrialMetrics`].
 #![warn(missing_docs)]
 
+mod metrics;
 mod optimizer;
 mod parallel;
 mod stage;
 
-pub use optimizer::{McPilco, OptimizationReport, Task};
+pub use metrics::McPilcoTrialMetrics;
+pub use optimizer::{Acceptance, McPilco, OptimizationReport, Task};
 pub use parallel::ParallelStep;
 pub use stage::McPilcoTrials;

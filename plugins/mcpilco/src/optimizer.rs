@@ -3,6 +3,7 @@
 
 use ebpilco_api::optim::Adam;
 use ebpilco_api::{Cost, DynamicsModel, Error, Observer, Policy, Progress, Result, SystemSpec};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -85,6 +86,21 @@ pub struct McPilco {
     /// on, which asks the policy for feedback that holds up under that spread.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub model_noise: bool,
+    /// Acceptance test at the end of the optimisation: the parameters it ends with and
+    /// the ones it started from are simulated on the same `accept_particles` fresh
+    /// particles (the same initial states, model draws and measurement noise; no
+    /// dropout), and the optimisation ends with its start unless its end costs less
+    /// there. 0 (default, the reference): no test. Where the particle-cost estimate
+    /// varies from step to step by more than the optimisation gains, the lowest
+    /// estimate of a trial (what the guards return to) is as much luck as progress;
+    /// the common draws compare the two policies without that luck.
+    #[serde(skip_serializing_if = "is_zero_count")]
+    pub accept_particles: usize,
+}
+
+/// Whether a count is at its "off" value of 0 (left out of a written config).
+pub(crate) fn is_zero_count(v: &usize) -> bool {
+    *v == 0
 }
 
 /// Whether a setting is at its "off" value of 0 (left out of a written config).
@@ -112,6 +128,7 @@ impl Default for McPilco {
             backtrack_ratio: 0.0,
             measurement_noise: 0.0,
             model_noise: false,
+            accept_particles: 0,
         }
     }
 }
@@ -166,6 +183,26 @@ pub struct OptimizationReport {
     /// parameters.
     #[serde(default)]
     pub backtracks: usize,
+    /// The acceptance test's particle costs ([`McPilco::accept_particles`]) of the
+    /// start's and the end's parameters on their common draws, if it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub acceptance: Option<Acceptance>,
+}
+
+/// The two particle costs of [`McPilco::accept_particles`]'s test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Acceptance {
+    /// The parameters the optimisation started from.
+    pub start_cost: f64,
+    /// The parameters it ended with (before the test).
+    pub end_cost: f64,
+}
+
+impl Acceptance {
+    /// Whether the optimisation ended with its start (the end did not cost less).
+    pub fn kept_start(&self) -> bool {
+        !(self.end_cost < self.start_cost)
+    }
 }
 
 /// Retries of a NaN cost with fresh noise before the policy is re-initialised.
@@ -309,6 +346,7 @@ impl McPilco {
             });
         }
         theta = policy.parameters();
+        let start_theta = theta.clone();
 
         let n_theta = theta.len();
         let restart = |s: &Self| (s.lr, s.dropout, s.threshold, s.min_step, Adam::new(n_theta, s.lr));
@@ -403,6 +441,7 @@ impl McPilco {
                     report.steps = k + 1;
                     report.stop = format!("converged (monitoring signal) after {} steps", k + 1);
                     self.guard(policy, &best_theta, best, &mut report)?;
+                    self.accept(policy, task, &start_theta, rng, &mut report)?;
                     return Ok(report);
                 }
             }
@@ -411,7 +450,57 @@ impl McPilco {
         report.steps = budget;
         report.stop = format!("step budget {budget} reached");
         self.guard(policy, &best_theta, best, &mut report)?;
+        self.accept(policy, task, &start_theta, rng, &mut report)?;
         Ok(report)
+    }
+
+    /// The acceptance test ([`McPilco::accept_particles`]): restores `start_theta`
+    /// unless the policy's current parameters cost less on common draws.
+    fn accept(
+        &self,
+        policy: &mut dyn Policy,
+        task: &Task,
+        start_theta: &[f64],
+        rng: &mut ChaCha8Rng,
+        report: &mut OptimizationReport,
+    ) -> Result<()> {
+        if self.accept_particles == 0 {
+            return Ok(());
+        }
+        let mut rollout = ParallelStep::new(
+            task.model,
+            &*policy,
+            self.accept_particles,
+            task.steps,
+            self.blocks,
+        )?;
+        rollout.set_measurement_std(self.measurement_noise);
+        rollout.set_model_noise(task.model, self.model_noise)?;
+        // One seed from the trial's stream for both evaluations: common draws.
+        let draws = ChaCha8Rng::seed_from_u64(rng.random());
+        let end_theta = policy.parameters();
+        let end_cost = rollout
+            .value(&task.simulation(&*policy), 0.0, &mut draws.clone())?
+            .0;
+        policy.set_parameters(start_theta)?;
+        let start_cost = rollout
+            .value(&task.simulation(&*policy), 0.0, &mut draws.clone())?
+            .0;
+        let acceptance = Acceptance { start_cost, end_cost };
+        if !acceptance.kept_start() {
+            policy.set_parameters(&end_theta)?;
+        }
+        report.stop += &format!(
+            "; acceptance on {} common particles: start {start_cost:.3}, end {end_cost:.3}: {}",
+            self.accept_particles,
+            if acceptance.kept_start() {
+                "kept the start"
+            } else {
+                "kept the end"
+            }
+        );
+        report.acceptance = Some(acceptance);
+        Ok(())
     }
 
     /// The divergence guard: restores the best step's parameters when the last

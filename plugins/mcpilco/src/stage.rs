@@ -4,10 +4,12 @@ use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
 use ebpilco_api::{
-    Cost, Error, PluginInfo, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput, register_plugin,
+    Cost, Details, Error, PluginInfo, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput,
+    register_plugin,
 };
 use serde::{Deserialize, Serialize};
 
+use crate::metrics::McPilcoTrialMetrics;
 use crate::optimizer::{McPilco, Task, is_zero};
 
 /// Each trial: fit the model on all data, optimise the experiment's policy by
@@ -139,30 +141,24 @@ impl Stage for McPilcoTrials {
         self.done += 1;
         let (last_j, last_std) = report.costs.last().copied().unwrap_or((f64::NAN, f64::NAN));
         let first_j = report.costs.first().map_or(f64::NAN, |c| c.0);
-        let mut details: Vec<(String, f64)> = vec![
-            ("optimization_steps".into(), report.steps as f64),
-            ("initial_particle_cost".into(), first_j),
-            ("final_particle_cost".into(), last_j),
-            ("final_particle_cost_std".into(), last_std),
-            ("reinitializations".into(), report.reinitializations as f64),
-        ];
-        if let Some(k) = report.reverted_to_step {
-            details.push(("reverted_to_step_cost".into(), report.costs[k].0));
-            details.push(("reverted_to_step".into(), k as f64));
-        }
-        if particle_steps != ctx.steps {
-            details.push(("particle_steps".into(), particle_steps as f64));
-        }
-        if report.backtracks > 0 {
-            details.push(("backtracks".into(), report.backtracks as f64));
-        }
+        let metrics = McPilcoTrialMetrics {
+            optimization_steps: report.steps,
+            initial_particle_cost: first_j,
+            final_particle_cost: last_j,
+            final_particle_cost_std: last_std,
+            reinitializations: report.reinitializations,
+            reverted_to: report.reverted_to_step.map(|k| (k, report.costs[k].0)),
+            particle_steps: (particle_steps != ctx.steps).then_some(particle_steps),
+            backtracks: report.backtracks,
+            acceptance: report.acceptance,
+        };
         Ok(TrialOutput {
             rollout,
             policy: Some(applied),
             fit_seconds,
             optimize_seconds,
             rollout_seconds: start.elapsed().as_secs_f64(),
-            details,
+            details: Details::of(&metrics),
         })
     }
 
