@@ -245,6 +245,20 @@ pub struct Preparation {
 /// // Pushed at 1 m/s² for 1 s from rest: 0.5 m and 1 m/s.
 /// let last = &out.rollout.true_states[20];
 /// assert!((last[0] - 0.5).abs() < 1e-12 && (last[1] - 1.0).abs() < 1e-12, "{last:?}");
+///
+/// // The conformance kit: deterministic, resumable, rollouts inside the bounds.
+/// use ebpilco_api::testing::{StageSetup, check_stage};
+/// let setup = StageSetup {
+///     plant: &plant,
+///     model: None,
+///     optimizer: None,
+///     cost: None,
+///     shared: Shared::default(),
+///     data: Transitions::default(),
+///     rollout,
+///     steps: 20,
+/// };
+/// assert_eq!(check_stage(stage.as_ref(), &setup, 2).len(), 2);
 /// ```
 #[typetag::serde(tag = "type")]
 pub trait Stage: std::fmt::Debug + Send + Sync {

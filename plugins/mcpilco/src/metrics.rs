@@ -45,6 +45,8 @@ impl TrialMetrics for McPilcoTrialMetrics {
                 "backtracks",
                 (self.backtracks > 0).then_some(self.backtracks as f64),
             ),
+            ("accept_start_cost", self.acceptance.map(|a| a.start_cost)),
+            ("accept_end_cost", self.acceptance.map(|a| a.end_cost)),
         ]
     }
 
@@ -113,6 +115,7 @@ mod tests {
             reverted_to: None,
             particle_steps: None,
             backtracks: 0,
+            acceptance: None,
             ..full
         };
         let d = Details::of(&plain);

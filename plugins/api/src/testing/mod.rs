@@ -16,6 +16,7 @@ mod numeric;
 mod objective;
 mod plant;
 mod policy;
+mod stage;
 mod trajectory;
 
 pub use cost::check_cost;
@@ -24,4 +25,5 @@ pub use numeric::{rel_error, richardson};
 pub use objective::check_objective;
 pub use plant::check_plant;
 pub use policy::check_policy;
+pub use stage::{StageSetup, check_stage};
 pub use trajectory::check_trajectory_optimizer;
