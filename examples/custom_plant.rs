@@ -21,7 +21,10 @@ struct DampedPendulum {
     state: [f64; 2],
 }
 
-#[typetag::serde]
+#[ebpilco::api::plugin(
+    summary = "a torque-driven damped pendulum (example)",
+    example = "type = \"DampedPendulum\"\nomega2 = 19.6\ndamping = 0.1"
+)]
 impl Plant for DampedPendulum {
     fn spec(&self) -> SystemSpec {
         SystemSpec {
@@ -66,12 +69,6 @@ impl Plant for DampedPendulum {
 }
 
 // What `ebpilco plugins` lists for it, with a table that builds it.
-ebpilco::api::register_plugin!(ebpilco::api::PluginInfo {
-    kind: "plant",
-    name: "DampedPendulum",
-    summary: "a torque-driven damped pendulum (example)",
-    example: "type = \"DampedPendulum\"\nomega2 = 19.6\ndamping = 0.1",
-});
 
 fn main() {
     // Panics with the first broken contract; in a crate this is a #[test].

@@ -3,10 +3,7 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{
-    Details, Error, PluginInfo, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
-    register_plugin,
-};
+use ebpilco_api::{Details, Error, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput};
 use ebpilco_policies::TimeVaryingLinear;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -130,7 +127,10 @@ impl TrialMetrics for IlqrTrialMetrics {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "GP-iLQR (paper, Algorithm 1): fit, plan with iLQR on the model, roll out with feedback and variance-adaptive noise",
+    example = "type = \"IlqrExploration\"\ntrials = 5\ndecay = 1.0\noffset = 1.0\nnoise_fraction = 0.1\ndecay_factor = 0.5\n"
+)]
 impl Stage for IlqrExploration {
     fn trials(&self) -> usize {
         self.trials
@@ -312,10 +312,3 @@ impl Stage for IlqrExploration {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "stage",
-    name: "IlqrExploration",
-    summary: "GP-iLQR (paper, Algorithm 1): fit, plan with iLQR on the model, roll out with feedback and variance-adaptive noise",
-    example: "type = \"IlqrExploration\"\ntrials = 5\ndecay = 1.0\noffset = 1.0\nnoise_fraction = 0.1\ndecay_factor = 0.5\n",
-});

@@ -3,8 +3,8 @@
 use std::time::Instant;
 
 use ebpilco_api::{
-    BayesianPretrain, Demonstrations, Details, DynamicsModel, Error, PluginInfo, Policy, Preparation,
-    PretrainMethod, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput, register_plugin,
+    BayesianPretrain, Demonstrations, Details, DynamicsModel, Error, Policy, Preparation, PretrainMethod,
+    Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand_chacha::ChaCha8Rng;
@@ -145,7 +145,10 @@ impl TrialMetrics for PretrainMetrics {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "EB-MC-PILCO: before the next stage, pretrain the policy on the last iLQR controller simulated on the model (none | mse | bayesian)",
+    example = "type = \"PretrainPolicy\"\nmethod = \"bayesian\"\ntrajectories = 10\n"
+)]
 impl Stage for PretrainPolicy {
     fn trials(&self) -> usize {
         0
@@ -274,10 +277,3 @@ impl Stage for PretrainPolicy {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "stage",
-    name: "PretrainPolicy",
-    summary: "EB-MC-PILCO: before the next stage, pretrain the policy on the last iLQR controller simulated on the model (none | mse | bayesian)",
-    example: "type = \"PretrainPolicy\"\nmethod = \"bayesian\"\ntrajectories = 10\n",
-});

@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Error, PluginInfo, Result, Stage, Tables, TrialContext, TrialOutput, register_plugin};
+use ebpilco_api::{Error, Result, Stage, Tables, TrialContext, TrialOutput};
 use rand::RngExt;
 use serde::{Deserialize, Serialize};
 
@@ -22,7 +22,10 @@ impl Default for RandomExploration {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "rollouts with inputs uniform in the bounds (MC-PILCO's initial exploration)",
+    example = "type = \"RandomExploration\"\ntrials = 1\n"
+)]
 impl Stage for RandomExploration {
     fn trials(&self) -> usize {
         self.trials
@@ -67,10 +70,3 @@ impl Stage for RandomExploration {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "stage",
-    name: "RandomExploration",
-    summary: "rollouts with inputs uniform in the bounds (MC-PILCO's initial exploration)",
-    example: "type = \"RandomExploration\"\ntrials = 1\n",
-});

@@ -61,7 +61,7 @@ impl CostExpansion {
 ///     r: f64,
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "a quadratic cost q·|x|² + r·|u|²", example = "type = \"Quadratic\"\nq = 1.0\nr = 0.01\n")]
 /// impl Cost for Quadratic {
 ///     fn bind(&mut self, _spec: &SystemSpec) -> Result<()> {
 ///         Ok(())

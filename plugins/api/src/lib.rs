@@ -58,7 +58,11 @@ pub use spec::{Bounds, PositionVelocity, SystemSpec};
 pub use stage::{Preparation, Shared, Stage, Tables, TrialContext, TrialOutput};
 pub use trajectory::{Plan, TrajectoryOptimizer};
 
-/// Re-exported so that [`register_plugin!`](crate::register_plugin) works in crates that do not depend on
+/// The one registration of a plugin: `typetag`'s and ebpilco's registry from one
+/// attribute on the trait impl (see [`registry`]).
+pub use ebpilco_macros::plugin;
+
+/// Re-exported so that [`plugin`] works in crates that do not depend on
 /// `inventory` themselves.
 #[doc(hidden)]
 pub use inventory;

@@ -150,7 +150,7 @@ pub type Tape = Box<dyn Any + Send + Sync>;
 ///     spec: Option<SystemSpec>,
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "the exact model of a point mass", example = "type = \"PointMassModel\"\nmass = 1.0\n")]
 /// impl DynamicsModel for PointMassModel {
 ///     fn fit(
 ///         &mut self,

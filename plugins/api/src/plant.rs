@@ -39,7 +39,7 @@ use crate::spec::SystemSpec;
 ///     x: [f64; 2],
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "a unit point mass pushed along a line", example = "type = \"PointMass\"\nmass = 1.0\n")]
 /// impl Plant for PointMass {
 ///     fn spec(&self) -> SystemSpec {
 ///         SystemSpec {

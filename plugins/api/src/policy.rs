@@ -199,7 +199,7 @@ pub struct PretrainReport {
 ///     gains: Vec<f64>,
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "a linear state feedback u = K x", example = "type = \"Linear\"\ngains = [-1.0, -2.0]\n")]
 /// impl Policy for Linear {
 ///     fn act(&self, x: &[f64], _t: usize, u: &mut [f64]) -> Result<()> {
 ///         ebpilco_api::error::check_vector("Linear state", x, self.gains.len())?;

@@ -1,9 +1,19 @@
 //! A registry of plugin types with a summary and an example table each.
 //!
-//! `typetag` keeps its own registry private, so every plugin also submits a
-//! [`PluginInfo`] with [`register_plugin!`](crate::register_plugin). `ebpilco plugins` lists them, and the root
-//! crate's tests deserialise every example, which proves that each registered type is
-//! linked into the binaries and that its example stays valid.
+//! `typetag` keeps its own registry private, so a plugin is registered with the
+//! [`plugin`](crate::plugin) attribute on its trait impl, which does both: typetag's
+//! registration (a config's `type = "Name"`) and a [`PluginInfo`] with its summary and
+//! example. `ebpilco plugins` lists them, and the root crate's tests deserialise every
+//! example, which proves that each registered type is linked into the binaries and
+//! that its example stays valid.
+//!
+//! ```ignore
+//! #[ebpilco_api::plugin(
+//!     summary = "the MC-PILCO cart-pole as an ODE",
+//!     example = "type = \"CartPoleOde\"\n",
+//! )]
+//! impl Plant for CartPoleOde { /* … */ }
+//! ```
 
 /// Description of one registered plugin type.
 #[derive(Debug, Clone, Copy)]
@@ -28,36 +38,14 @@ pub fn registered() -> Vec<&'static PluginInfo> {
     all
 }
 
-/// Registers a plugin type for `ebpilco plugins` and the example test (or, given a
-/// [`PathKeys`], its path-valued keys).
-///
-/// ```ignore
-/// ebpilco_api::register_plugin!(PluginInfo {
-///     kind: "plant",
-///     name: "CartPoleOde",
-///     summary: "the MC-PILCO cart-pole as an ODE",
-///     example: "type = \"CartPoleOde\"",
-/// });
-/// ```
-#[macro_export]
-macro_rules! register_plugin {
-    ($info:expr) => {
-        $crate::inventory::submit! { $info }
-    };
-}
-
 /// The keys of a plugin's table that hold file paths (a plant's URDF, say).
 ///
 /// A relative path in a config is relative to the file that wrote it. When configs
 /// are composed (`extends`, `--plant`, `--set`, see [`crate::config::compose`]) the
 /// value may come from a file in another folder, or from the command line (relative
 /// to the working directory); the composer makes the relative values of these keys
-/// absolute against their own origin before the plugin sees them. Register one with
-/// [`register_plugin!`](crate::register_plugin):
-///
-/// ```ignore
-/// ebpilco_api::register_plugin!(PathKeys { name: "UrdfPlant", keys: &["urdf"] });
-/// ```
+/// absolute against their own origin before the plugin sees them. The
+/// [`plugin`](crate::plugin) attribute registers them: `path_keys = ["urdf"]`.
 #[derive(Debug, Clone, Copy)]
 pub struct PathKeys {
     /// The `type = "..."` name of the plugin.

@@ -195,7 +195,7 @@ pub struct Preparation {
 ///     trials: usize,
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "push with the largest input for every trial", example = "type = \"FullThrottle\"\ntrials = 2\n")]
 /// impl Stage for FullThrottle {
 ///     fn trials(&self) -> usize {
 ///         self.trials

@@ -140,7 +140,7 @@ impl Plan {
 ///     }
 /// }
 ///
-/// #[typetag::serde]
+/// #[ebpilco_api::plugin(summary = "single shooting by gradient descent", example = "type = \"Shooting\"\niterations = 50\n")]
 /// impl TrajectoryOptimizer for Shooting {
 ///     fn optimize(
 ///         &self,

@@ -1,6 +1,6 @@
 //! [`IlqrCost`]: the saturating quadratic-form cost the paper's GP-iLQR planner uses.
 
-use ebpilco_api::{Cost, CostExpansion, PluginInfo, Result, SystemSpec, register_plugin};
+use ebpilco_api::{Cost, CostExpansion, Result, SystemSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::common::{batch_dims, check_finite, check_len, check_non_negative, check_positive, saturate};
@@ -80,7 +80,10 @@ impl IlqrCost {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "the paper's iLQR cost 1 − exp(−‖x − x_d‖²_{Q⁻¹}) + ½ ũᵀR̃ũ, Q = diag(q)²; every key but q_final required",
+    example = "type = \"IlqrCost\"\ntarget = [0.0, 0.0, 3.141592653589793, 0.0]\nq = [2.0, 100.0, 6.0, 100.0]\nq_final = [2.0, 100.0, 6.0, 100.0]\nr_squashed = [0.001]\n"
+)]
 impl Cost for IlqrCost {
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         let (nx, nu) = (spec.state_dim(), spec.input_dim());
@@ -153,10 +156,3 @@ impl Cost for IlqrCost {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "cost",
-    name: "IlqrCost",
-    summary: "the paper's iLQR cost 1 − exp(−‖x − x_d‖²_{Q⁻¹}) + ½ ũᵀR̃ũ, Q = diag(q)²; every key but q_final required",
-    example: "type = \"IlqrCost\"\ntarget = [0.0, 0.0, 3.141592653589793, 0.0]\nq = [2.0, 100.0, 6.0, 100.0]\nq_final = [2.0, 100.0, 6.0, 100.0]\nr_squashed = [0.001]\n",
-});

@@ -1,6 +1,6 @@
 //! [`SaturatingCost`]: MC-PILCO's saturating distance-to-target cost.
 
-use ebpilco_api::{Cost, CostExpansion, Error, PluginInfo, Result, SystemSpec, register_plugin};
+use ebpilco_api::{Cost, CostExpansion, Error, Result, SystemSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::common::{batch_dims, check_finite, check_index, check_len, check_positive, saturate, sign};
@@ -97,7 +97,10 @@ impl SaturatingCost {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "MC-PILCO's saturating cost 1 − exp(−Σ ((|x_i| or x_i) − target_i)²/ℓ_i²); every key required",
+    example = "type = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n"
+)]
 impl Cost for SaturatingCost {
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         let n = self.entries.len();
@@ -145,10 +148,3 @@ impl Cost for SaturatingCost {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "cost",
-    name: "SaturatingCost",
-    summary: "MC-PILCO's saturating cost 1 − exp(−Σ ((|x_i| or x_i) − target_i)²/ℓ_i²); every key required",
-    example: "type = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n",
-});

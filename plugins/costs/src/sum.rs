@@ -1,6 +1,6 @@
 //! [`SumCost`]: a weighted sum of costs (crocoddyl's `CostModelSum`).
 
-use ebpilco_api::{Cost, CostExpansion, Error, PluginInfo, Result, SystemSpec, register_plugin};
+use ebpilco_api::{Cost, CostExpansion, Error, Result, SystemSpec};
 use serde::{Deserialize, Serialize};
 
 /// One weighted term of a [`SumCost`].
@@ -85,7 +85,10 @@ fn sum_expansions(terms: &[Term], expand: impl Fn(&dyn Cost) -> CostExpansion) -
     total.expect("bind refuses a sum without terms")
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "a weighted sum Σ w_k c_k of costs (e.g. a tip cost plus an elbow cost)",
+    example = "type = \"SumCost\"\nterms = [{ weight = 1.0, cost = { type = \"TipCost\", point = \"tip\", target = [0.0, 0.0, 3.141592653589793, 0.0], width = 0.25 } }]\n"
+)]
 impl Cost for SumCost {
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         if self.terms.is_empty() {
@@ -145,10 +148,3 @@ impl Cost for SumCost {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "cost",
-    name: "SumCost",
-    summary: "a weighted sum Σ w_k c_k of costs (e.g. a tip cost plus an elbow cost)",
-    example: "type = \"SumCost\"\nterms = [{ weight = 1.0, cost = { type = \"TipCost\", point = \"tip\", target = [0.0, 0.0, 3.141592653589793, 0.0], width = 0.25 } }]\n",
-});

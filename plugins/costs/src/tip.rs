@@ -2,7 +2,7 @@
 //! for any planar robot whose spec has a kinematic chain.
 
 use ebpilco_api::kinematics::{ChainScratch, PlanarChain};
-use ebpilco_api::{Cost, CostExpansion, Error, PluginInfo, Result, SystemSpec, register_plugin};
+use ebpilco_api::{Cost, CostExpansion, Error, Result, SystemSpec};
 use serde::{Deserialize, Serialize};
 
 use crate::common::{batch_dims, check_finite, check_len, check_positive, saturate};
@@ -103,7 +103,10 @@ impl TipCost {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "PILCO's cost 1 − exp(−½ d²/σ²), d = distance of a link point from where it is at a target state",
+    example = "type = \"TipCost\"\npoint = \"tip\"\ntarget = [0.0, 0.0, 3.141592653589793, 0.0]\nwidth = 0.25\n"
+)]
 impl Cost for TipCost {
     fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
         let chain = spec.require_chain("TipCost")?;
@@ -166,10 +169,3 @@ impl Cost for TipCost {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "cost",
-    name: "TipCost",
-    summary: "PILCO's cost 1 − exp(−½ d²/σ²), d = distance of a link point from where it is at a target state",
-    example: "type = \"TipCost\"\npoint = \"tip\"\ntarget = [0.0, 0.0, 3.141592653589793, 0.0]\nwidth = 0.25\n",
-});

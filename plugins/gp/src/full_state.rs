@@ -1,9 +1,7 @@
 //! The full-state GP model: one GP per state entry.
 
 use ebpilco_api::model::FitReport;
-use ebpilco_api::{
-    DynamicsModel, Observer, PluginInfo, Result, SystemSpec, Tape, Transitions, register_plugin,
-};
+use ebpilco_api::{DynamicsModel, Observer, Result, SystemSpec, Tape, Transitions};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
@@ -51,7 +49,10 @@ impl<'de> Deserialize<'de> for FullStateGp {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "one SE-ARD (+ optional polynomial part) GP per state entry predicting its change (any plant)",
+    example = "type = \"FullStateGp\"\nlengthscales = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n"
+)]
 impl DynamicsModel for FullStateGp {
     fn fit(
         &mut self,
@@ -132,10 +133,3 @@ impl DynamicsModel for FullStateGp {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "model",
-    name: NAME,
-    summary: "one SE-ARD (+ optional polynomial part) GP per state entry predicting its change (any plant)",
-    example: "type = \"FullStateGp\"\nlengthscales = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
-});

@@ -1,10 +1,7 @@
 //! The speed-integration GP model of MC-PILCO.
 
 use ebpilco_api::model::FitReport;
-use ebpilco_api::{
-    DynamicsModel, Error, Observer, PluginInfo, PositionVelocity, Result, SystemSpec, Tape, Transitions,
-    register_plugin,
-};
+use ebpilco_api::{DynamicsModel, Error, Observer, PositionVelocity, Result, SystemSpec, Tape, Transitions};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::config::GpConfig;
@@ -76,7 +73,10 @@ impl<'de> Deserialize<'de> for SpeedIntegrationGp {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "MC-PILCO's speed-integration model: one SE-ARD (+ optional polynomial part) GP per velocity change, positions integrated",
+    example = "type = \"SpeedIntegrationGp\"\ntrain = true\nmin_noise_std = 1e-4\n\n[model.optimizer]\nmethod = \"lbfgs\"\nmax_iterations = 200\n\n[model.sod]\nthreshold = 0.5\nmode = \"relative\"\n"
+)]
 impl DynamicsModel for SpeedIntegrationGp {
     fn fit(
         &mut self,
@@ -188,10 +188,3 @@ impl DynamicsModel for SpeedIntegrationGp {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "model",
-    name: NAME,
-    summary: "MC-PILCO's speed-integration model: one SE-ARD (+ optional polynomial part) GP per velocity change, positions integrated",
-    example: "type = \"SpeedIntegrationGp\"\ntrain = true\nmin_noise_std = 1e-4\n\n[model.optimizer]\nmethod = \"lbfgs\"\nmax_iterations = 200\n\n[model.sod]\nthreshold = 0.5\nmode = \"relative\"\n",
-});

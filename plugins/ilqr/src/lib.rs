@@ -29,10 +29,3 @@ mod squash;
 
 pub use config::Ilqr;
 pub use squash::Squashing;
-
-ebpilco_api::register_plugin!(ebpilco_api::PluginInfo {
-    kind: "optimizer",
-    name: "Ilqr",
-    summary: "iLQR on a model's mean with tanh input squashing and eigenvalue-regularised Q_uu (the paper's GP-iLQR)",
-    example: "type = \"Ilqr\"\nmax_iterations = 200\ntolerance = 1e-6\nsquash = true\nr_unsquashed = [0.001]\nalpha_factor = 0.5\nalpha_min = 1e-4\ngamma_init = 1e-6\ngamma_factor = 10.0\ngamma_min = 1e-6\ngamma_max = 1e10\n",
-});

@@ -74,7 +74,10 @@ fn rows(flat: &[f64], n: usize) -> Vec<Vec<f64>> {
     flat.chunks_exact(n.max(1)).map(<[f64]>::to_vec).collect()
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "iLQR on a model's mean with tanh input squashing and eigenvalue-regularised Q_uu (the paper's GP-iLQR)",
+    example = "type = \"Ilqr\"\nmax_iterations = 200\ntolerance = 1e-6\nsquash = true\nr_unsquashed = [0.001]\nalpha_factor = 0.5\nalpha_min = 1e-4\ngamma_init = 1e-6\ngamma_factor = 10.0\ngamma_min = 1e-6\ngamma_max = 1e10\n"
+)]
 impl TrajectoryOptimizer for Ilqr {
     fn check(&self, spec: &SystemSpec) -> Result<()> {
         Ilqr::check(self)?;

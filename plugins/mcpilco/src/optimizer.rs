@@ -199,9 +199,10 @@ pub struct Acceptance {
 }
 
 impl Acceptance {
-    /// Whether the optimisation ended with its start (the end did not cost less).
+    /// Whether the optimisation ended with its start (the end did not cost less; a
+    /// NaN end never wins).
     pub fn kept_start(&self) -> bool {
-        !(self.end_cost < self.start_cost)
+        self.end_cost.partial_cmp(&self.start_cost) != Some(std::cmp::Ordering::Less)
     }
 }
 

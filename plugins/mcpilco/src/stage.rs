@@ -3,10 +3,7 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{
-    Cost, Details, Error, PluginInfo, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput,
-    register_plugin,
-};
+use ebpilco_api::{Cost, Details, Error, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::McPilcoTrialMetrics;
@@ -50,7 +47,10 @@ fn default_trials() -> usize {
     5
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "MC-PILCO: fit the model, optimise the policy on particle rollouts, apply it on the plant",
+    example = "type = \"McPilcoTrials\"\ntrials = 5\n\n[stages.optimizer]\nparticles = 400\nlr = 0.01\nfirst_steps = 2000\nsteps = 4000\n\n[stages.cost]\ntype = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n"
+)]
 impl Stage for McPilcoTrials {
     fn trials(&self) -> usize {
         self.trials
@@ -177,10 +177,3 @@ impl Stage for McPilcoTrials {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "stage",
-    name: "McPilcoTrials",
-    summary: "MC-PILCO: fit the model, optimise the policy on particle rollouts, apply it on the plant",
-    example: "type = \"McPilcoTrials\"\ntrials = 5\n\n[stages.optimizer]\nparticles = 400\nlr = 0.01\nfirst_steps = 2000\nsteps = 4000\n\n[stages.cost]\ntype = \"SaturatingCost\"\nentries = [2, 0]\ntarget = [3.141592653589793, 0.0]\nlengthscales = [3.0, 1.0]\nabsolute = [true, false]\n",
-});

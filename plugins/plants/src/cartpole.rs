@@ -2,7 +2,7 @@
 
 use ebpilco_api::error::check_vector;
 use ebpilco_api::kinematics::{ChainJoint, ChainLink, JointMotion, PlanarChain, PlanarPose};
-use ebpilco_api::{Bounds, Error, Plant, PluginInfo, PositionVelocity, Result, SystemSpec, register_plugin};
+use ebpilco_api::{Bounds, Error, Plant, PositionVelocity, Result, SystemSpec};
 use num_dual::{Dual64, DualNum};
 use serde::{Deserialize, Serialize};
 
@@ -268,7 +268,10 @@ impl CartPoleOde {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "the MC-PILCO cart-pole (cart 0.5 kg, rod 0.5 kg × 0.5 m, friction 0.1) as an ODE, RK4",
+    example = "type = \"CartPoleOde\"\ncart_mass = 0.5\npole_mass = 0.5\npole_length = 0.5\nfriction = 0.1\nmax_force = 10.0\ndt = 0.05\n"
+)]
 impl Plant for CartPoleOde {
     fn spec(&self) -> SystemSpec {
         self.spec.clone()
@@ -296,10 +299,3 @@ impl Plant for CartPoleOde {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "plant",
-    name: "CartPoleOde",
-    summary: "the MC-PILCO cart-pole (cart 0.5 kg, rod 0.5 kg × 0.5 m, friction 0.1) as an ODE, RK4",
-    example: "type = \"CartPoleOde\"\ncart_mass = 0.5\npole_mass = 0.5\npole_length = 0.5\nfriction = 0.1\nmax_force = 10.0\ndt = 0.05\n",
-});

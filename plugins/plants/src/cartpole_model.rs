@@ -2,9 +2,7 @@
 //! variance) with exact Jacobians, so "iLQR on the true model" is a config.
 
 use ebpilco_api::model::{FitReport, Linearization, batch_rows};
-use ebpilco_api::{
-    DynamicsModel, Error, Observer, PluginInfo, Result, SystemSpec, Tape, Transitions, register_plugin,
-};
+use ebpilco_api::{DynamicsModel, Error, Observer, Result, SystemSpec, Tape, Transitions};
 
 use crate::CartPoleOde;
 
@@ -28,7 +26,10 @@ impl CartPoleOde {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "the cart-pole's own equations as a model: zero variance, exact Jacobians (iLQR on the true model)",
+    example = "type = \"CartPoleOde\"\n"
+)]
 impl DynamicsModel for CartPoleOde {
     fn learns_from_data(&self) -> bool {
         false
@@ -152,10 +153,3 @@ impl DynamicsModel for CartPoleOde {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "model",
-    name: "CartPoleOde",
-    summary: "the cart-pole's own equations as a model: zero variance, exact Jacobians (iLQR on the true model)",
-    example: "type = \"CartPoleOde\"\n",
-});

@@ -5,9 +5,7 @@ use std::sync::Mutex;
 
 use ebpilco_api::differences::richardson;
 use ebpilco_api::model::{FitReport, Linearization, batch_rows};
-use ebpilco_api::{
-    DynamicsModel, Error, Observer, Plant, PluginInfo, Result, SystemSpec, Tape, Transitions, register_plugin,
-};
+use ebpilco_api::{DynamicsModel, Error, Observer, Plant, Result, SystemSpec, Tape, Transitions};
 use serde::{Deserialize, Serialize};
 
 /// The plant itself as a one-step model: the mean next state is the plant's step from
@@ -136,7 +134,10 @@ impl PlantModel {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "any plant as a zero-variance model (Jacobians by Richardson differences): iLQR on the known robot",
+    example = "type = \"PlantModel\"\n\n[model.plant]\ntype = \"CartPoleOde\"\n"
+)]
 impl DynamicsModel for PlantModel {
     fn learns_from_data(&self) -> bool {
         false
@@ -239,10 +240,3 @@ impl DynamicsModel for PlantModel {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "model",
-    name: "PlantModel",
-    summary: "any plant as a zero-variance model (Jacobians by Richardson differences): iLQR on the known robot",
-    example: "type = \"PlantModel\"\n\n[model.plant]\ntype = \"CartPoleOde\"\n",
-});

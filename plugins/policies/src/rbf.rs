@@ -4,8 +4,8 @@ use std::time::Instant;
 
 use ebpilco_api::squash::Squashing;
 use ebpilco_api::{
-    Bounds, Demonstrations, Dropout, Error, Observer, PluginInfo, Policy, PretrainMethod, PretrainReport,
-    Result, SystemSpec, Tape, register_plugin,
+    Bounds, Demonstrations, Dropout, Error, Observer, Policy, PretrainMethod, PretrainReport, Result,
+    SystemSpec, Tape,
 };
 use rand::{Rng, RngExt};
 use rand_chacha::ChaCha8Rng;
@@ -384,7 +384,10 @@ impl RbfPolicy {
     }
 }
 
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "MC-PILCO's squashed RBF network (200 Gaussian basis functions, angles as cos/sin, dropout)",
+    example = "type = \"RbfPolicy\"\nbasis = 200\n"
+)]
 impl Policy for RbfPolicy {
     fn act(&self, x: &[f64], _t: usize, u: &mut [f64]) -> Result<()> {
         let p = self.params()?;
@@ -744,10 +747,3 @@ impl Policy for RbfPolicy {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "policy",
-    name: "RbfPolicy",
-    summary: "MC-PILCO's squashed RBF network (200 Gaussian basis functions, angles as cos/sin, dropout)",
-    example: "type = \"RbfPolicy\"\nbasis = 200\n",
-});

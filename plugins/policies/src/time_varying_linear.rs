@@ -1,7 +1,7 @@
 //! The time-varying linear controller of an iLQR plan.
 
 use ebpilco_api::squash::Squashing;
-use ebpilco_api::{Bounds, Dropout, Error, Plan, PluginInfo, Policy, Result, Tape, register_plugin};
+use ebpilco_api::{Bounds, Dropout, Error, Plan, Policy, Result, Tape};
 use serde::{Deserialize, Serialize};
 
 /// `u_t = s(v*_t + K_t (x_t − x*_t))`: the paper's feedback compensation around an
@@ -161,7 +161,10 @@ impl TimeVaryingLinear {
 
 /// Trainable parameters: the nominal raw inputs `v*_t` (so the kit can check the
 /// gradient; pretraining and MC-PILCO use the RBF policy).
-#[typetag::serde]
+#[ebpilco_api::plugin(
+    summary = "u_t = s(v*_t + K_t (x_t − x*_t)): an iLQR plan with feedback compensation",
+    example = "type = \"TimeVaryingLinear\"\nstates = [[0.0, 0.0]]\nraw_inputs = [[1.0]]\ngains = [[-1.0, -0.5]]\nbounds = [{ lower = -2.0, upper = 2.0 }]\nsquash = true\n"
+)]
 impl Policy for TimeVaryingLinear {
     fn act(&self, x: &[f64], t: usize, u: &mut [f64]) -> Result<()> {
         self.raw(x, t, u)?;
@@ -257,13 +260,6 @@ impl Policy for TimeVaryingLinear {
         Box::new(self.clone())
     }
 }
-
-register_plugin!(PluginInfo {
-    kind: "policy",
-    name: "TimeVaryingLinear",
-    summary: "u_t = s(v*_t + K_t (x_t − x*_t)): an iLQR plan with feedback compensation",
-    example: "type = \"TimeVaryingLinear\"\nstates = [[0.0, 0.0]]\nraw_inputs = [[1.0]]\ngains = [[-1.0, -0.5]]\nbounds = [{ lower = -2.0, upper = 2.0 }]\nsquash = true\n",
-});
 
 #[cfg(test)]
 mod tests {

@@ -50,21 +50,3 @@ mod world;
 
 pub use config::{DEFAULT_DT, DEFAULT_GRAVITY, DEFAULT_SUBSTEPS, UrdfPlantConfig};
 pub use plant::UrdfPlant;
-
-// `urdf` is a path: relative to the file (or `--set`) that wrote it.
-ebpilco_api::register_plugin!(ebpilco_api::registry::PathKeys {
-    name: "UrdfPlant",
-    keys: &["urdf"],
-});
-
-ebpilco_api::register_plugin!(ebpilco_api::PluginInfo {
-    kind: "plant",
-    name: "UrdfPlant",
-    summary: "a planar URDF chain (prismatic and revolute joints) simulated as a rapier2d multibody",
-    example: "type = \"UrdfPlant\"\n\
-              urdf = \"models/cartpole/cartpole.urdf\"\n\
-              joints = [\"cart\", \"pole\"]\n\
-              state_names = [\"p\", \"p_dot\", \"theta\", \"theta_dot\"]\n\
-              actuated = [\"cart\"]\n\
-              input_names = [\"u\"]\n",
-});

@@ -265,7 +265,17 @@ impl Serialize for UrdfPlant {
     }
 }
 
-#[typetag::serde]
+// `urdf` is a path: relative to the file (or `--set`) that wrote it.
+#[ebpilco_api::plugin(
+    path_keys = ["urdf"],
+    summary = "a planar URDF chain (prismatic and revolute joints) simulated as a rapier2d multibody",
+    example = "type = \"UrdfPlant\"\n\
+              urdf = \"models/cartpole/cartpole.urdf\"\n\
+              joints = [\"cart\", \"pole\"]\n\
+              state_names = [\"p\", \"p_dot\", \"theta\", \"theta_dot\"]\n\
+              actuated = [\"cart\"]\n\
+              input_names = [\"u\"]\n"
+)]
 impl Plant for UrdfPlant {
     fn spec(&self) -> SystemSpec {
         self.layout.spec.clone()

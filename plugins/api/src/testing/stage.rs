@@ -92,6 +92,15 @@ impl Run {
     }
 }
 
+/// What a run holds after a trial: the stage's saved state, the model, the handed-over
+/// state and the transitions so far.
+type Handover = (
+    serde_json::Value,
+    Option<Box<dyn DynamicsModel>>,
+    Shared,
+    Transitions,
+);
+
 /// A fresh copy of `stage` through its JSON form (its plugin registration), bound to
 /// the plant.
 fn round_trip(stage: &dyn Stage, spec: &crate::SystemSpec) -> Box<dyn Stage> {
@@ -189,12 +198,7 @@ pub fn check_stage(stage: &dyn Stage, setup: &StageSetup, trials: usize) -> Vec<
     // The uninterrupted run, with what it hands on after each trial.
     let mut run = Run::new(fresh(), setup);
     let mut outputs = Vec::with_capacity(n);
-    let mut after: Vec<(
-        serde_json::Value,
-        Option<Box<dyn DynamicsModel>>,
-        Shared,
-        Transitions,
-    )> = Vec::new();
+    let mut after: Vec<Handover> = Vec::new();
     for k in 0..n {
         let out = run.trial(setup, &spec, k);
         check_rollout(&out.rollout, &spec, setup.steps, k);

@@ -3,7 +3,7 @@
 use super::*;
 use serde::Deserialize;
 
-crate::register_plugin!(crate::registry::PathKeys {
+inventory::submit!(crate::registry::PathKeys {
     name: "TestPathPlant",
     keys: &["file"],
 });
