@@ -1,6 +1,10 @@
 //! Benchmarks behind `ebpilco bench`: medians over repeats, machine stated by the
 //! caller, human table first and one JSON object per case for scripts.
 
+mod fit;
+
+pub use fit::{FitBenchRow, fit_report};
+
 use std::time::Instant;
 
 use ebpilco_api::{Error, Plant, rollout};

@@ -302,6 +302,19 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// The GP hyperparameter fit with each L-BFGS line search (Armijo, strong Wolfe)
+    /// on synthetic cart-pole data: log marginal likelihood reached and fit time.
+    Fit {
+        /// Training-set sizes.
+        #[arg(long, value_delimiter = ',', default_values_t = [60usize, 120, 240])]
+        n: Vec<usize>,
+        /// Degrees of the polynomial kernel part (0 = SE kernel only).
+        #[arg(long, value_delimiter = ',', default_values_t = [0usize, 1, 2])]
+        polynomial_degree: Vec<usize>,
+        /// Timed repeats per case.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
     /// GP prediction (+ backward) per time step for the cart-pole speed-integration
     /// model on synthetic cart-pole data, and its fit time.
     Gp {
@@ -380,6 +393,20 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("--polynomial-degree must be 0, 1 or 2, got {d}");
             }
             bench::gp_report(&n, &polynomial_degree, particles, threads, repeats)?;
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Fit {
+            n,
+            polynomial_degree,
+            repeats,
+        }) => {
+            if repeats == 0 || n.contains(&0) {
+                bail!("--n and --repeats must be positive");
+            }
+            if let Some(d) = polynomial_degree.iter().find(|&&d| d > 2) {
+                bail!("--polynomial-degree must be 0, 1 or 2, got {d}");
+            }
+            bench::fit_report(&n, &polynomial_degree, repeats)?;
             Ok(())
         }
         Command::Bench(BenchCommand::Step {

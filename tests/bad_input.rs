@@ -93,6 +93,10 @@ fn check_names_the_one_broken_key() {
             "[model]: lengthscales: the model has 7 GP features, 2 lengthscales were given",
         ),
         (
+            "model.optimizer={method=\"lbfgs\",line_search=\"wolfe\"}",
+            "unknown variant `wolfe`, expected `armijo` or `strong_wolfe`",
+        ),
+        (
             "model.lengthscales=[nan,1.0,1.0,1.0,1.0,1.0,1.0]",
             "`lengthscales`: expected f64, got a NaN, an infinity or null (numbers here must be finite)",
         ),

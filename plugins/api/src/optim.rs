@@ -3,7 +3,9 @@
 //!
 //! argmin's math backends do not support nalgebra 0.35, and the
 //! problems here are small (tens of parameters) with cheap exact gradients, so an
-//! L-BFGS of our own with a backtracking Armijo line search is the cleanest choice.
+//! L-BFGS of our own is the cleanest choice: with a backtracking Armijo line search
+//! (the default) or a strong-Wolfe one (bracketing and cubic zoom, Nocedal & Wright
+//! Algorithms 3.5–3.6); `ebpilco bench fit` compares them on GP fits.
 
 use crate::observer::{Observer, Progress};
 
@@ -45,7 +47,29 @@ pub struct Minimum {
     pub stop: Stop,
 }
 
-/// Limited-memory BFGS with a backtracking (Armijo) line search.
+/// The line search of [`Lbfgs`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LineSearch {
+    /// Backtracking from the unit step (halving, a tenth after a non-finite value)
+    /// until the Armijo condition `f(x + αd) ≤ f(x) + 10⁻⁴ α ∇f·d` holds.
+    #[default]
+    Armijo,
+    /// A step meeting the strong Wolfe conditions (`c₁ = 10⁻⁴`, `c₂ = 0.9`): the
+    /// Armijo condition and `|∇f(x + αd)·d| ≤ c₂ |∇f(x)·d|`, found by expanding the
+    /// step until a bracket, then cubic interpolation inside it; the curvature pairs
+    /// it keeps then always have `sᵀy > 0`.
+    StrongWolfe,
+}
+
+impl LineSearch {
+    /// Whether this is the default ([`LineSearch::Armijo`]), left out of written configs.
+    pub fn is_armijo(&self) -> bool {
+        *self == LineSearch::Armijo
+    }
+}
+
+/// Limited-memory BFGS with a line search ([`LineSearch`]).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Lbfgs {
@@ -57,6 +81,9 @@ pub struct Lbfgs {
     pub gradient_tolerance: f64,
     /// Stop when `(f_old - f_new) / max(|f_old|, |f_new|, 1)` is below this.
     pub value_tolerance: f64,
+    /// The line search (left out of a written config at its default).
+    #[serde(skip_serializing_if = "LineSearch::is_armijo")]
+    pub line_search: LineSearch,
 }
 
 impl Default for Lbfgs {
@@ -66,6 +93,7 @@ impl Default for Lbfgs {
             max_iterations: 200,
             gradient_tolerance: 1e-6,
             value_tolerance: 1e-10,
+            line_search: LineSearch::Armijo,
         }
     }
 }
@@ -138,21 +166,20 @@ impl Lbfgs {
                 d.iter_mut().zip(&g).for_each(|(d, g)| *d = -g * scale);
                 slope = dot(&g, &d);
             }
-            // Backtracking line search with the Armijo condition.
-            let mut step = 1.0;
-            let mut accepted = None;
-            for _ in 0..40 {
-                for i in 0..n {
-                    x_new[i] = x[i] + step * d[i];
-                }
-                let v = f.value_and_gradient(&x_new, &mut g_new);
-                evaluations += 1;
-                if v.is_finite() && v <= value + 1e-4 * step * slope {
-                    accepted = Some(v);
-                    break;
-                }
-                step *= if v.is_finite() { 0.5 } else { 0.1 };
-            }
+            let mut line = Line {
+                f,
+                x: &x,
+                value,
+                slope,
+                d: &d,
+                x_new: &mut x_new,
+                g_new: &mut g_new,
+                evaluations: &mut evaluations,
+            };
+            let accepted = match self.line_search {
+                LineSearch::Armijo => line.armijo(),
+                LineSearch::StrongWolfe => line.strong_wolfe(),
+            };
             let Some(v_new) = accepted else {
                 return done(x, value, iteration, evaluations, Stop::LineSearch);
             };
@@ -184,6 +211,133 @@ impl Lbfgs {
             }
         }
         done(x, value, self.max_iterations, evaluations, Stop::MaxIterations)
+    }
+}
+
+/// One line search along `d` from `x` (value `value`, slope `∇f·d = slope < 0`);
+/// `x_new` and `g_new` end at the accepted point.
+struct Line<'a> {
+    f: &'a mut dyn Objective,
+    x: &'a [f64],
+    value: f64,
+    slope: f64,
+    d: &'a [f64],
+    x_new: &'a mut [f64],
+    g_new: &'a mut [f64],
+    evaluations: &'a mut usize,
+}
+
+/// Sufficient-decrease and curvature constants of the strong Wolfe conditions.
+const C1: f64 = 1e-4;
+const C2: f64 = 0.9;
+
+impl Line<'_> {
+    /// `(f, ∇f·d)` at `x + step·d`, leaving `x_new` and `g_new` there.
+    fn eval(&mut self, step: f64) -> (f64, f64) {
+        for i in 0..self.x.len() {
+            self.x_new[i] = self.x[i] + step * self.d[i];
+        }
+        let v = self.f.value_and_gradient(self.x_new, self.g_new);
+        *self.evaluations += 1;
+        (v, dot(self.g_new, self.d))
+    }
+
+    fn sufficient(&self, step: f64, v: f64) -> bool {
+        v.is_finite() && v <= self.value + C1 * step * self.slope
+    }
+
+    /// Backtracking from the unit step until the Armijo condition holds.
+    fn armijo(&mut self) -> Option<f64> {
+        let mut step = 1.0;
+        for _ in 0..40 {
+            let (v, _) = self.eval(step);
+            if self.sufficient(step, v) {
+                return Some(v);
+            }
+            step *= if v.is_finite() { 0.5 } else { 0.1 };
+        }
+        None
+    }
+
+    /// A step meeting the strong Wolfe conditions: expand from the unit step until
+    /// the interval `[previous, step]` brackets one, then zoom (Nocedal & Wright,
+    /// Algorithms 3.5 and 3.6). A non-finite value shrinks the step towards the last
+    /// good one.
+    fn strong_wolfe(&mut self) -> Option<f64> {
+        let (mut prev, mut v_prev, mut dv_prev) = (0.0, self.value, self.slope);
+        let mut step = 1.0;
+        for i in 0..40 {
+            let (v, dv) = self.eval(step);
+            if !v.is_finite() {
+                step = prev + 0.1 * (step - prev);
+                continue;
+            }
+            if !self.sufficient(step, v) || (i > 0 && v >= v_prev) {
+                return self.zoom((prev, v_prev, dv_prev), (step, v, dv));
+            }
+            if dv.abs() <= -C2 * self.slope {
+                return Some(v);
+            }
+            if dv >= 0.0 {
+                return self.zoom((step, v, dv), (prev, v_prev, dv_prev));
+            }
+            (prev, v_prev, dv_prev) = (step, v, dv);
+            step *= 2.0;
+        }
+        None
+    }
+
+    /// Algorithm 3.6: `lo` meets sufficient decrease and has the lower value of the
+    /// two; the bracket shrinks by safeguarded cubic interpolation. Ends at a strong
+    /// Wolfe point, or after 30 trials at `lo` when it is a step at all.
+    fn zoom(&mut self, mut lo: (f64, f64, f64), mut hi: (f64, f64, f64)) -> Option<f64> {
+        for _ in 0..30 {
+            let step = cubic_minimizer(lo, hi);
+            let (v, dv) = self.eval(step);
+            if !self.sufficient(step, v) || v >= lo.1 {
+                hi = (step, v, dv);
+            } else {
+                if dv.abs() <= -C2 * self.slope {
+                    return Some(v);
+                }
+                if dv * (hi.0 - lo.0) >= 0.0 {
+                    hi = lo;
+                }
+                lo = (step, v, dv);
+            }
+            if (hi.0 - lo.0).abs() < 1e-12 * lo.0.abs().max(1e-12) {
+                break;
+            }
+        }
+        if lo.0 > 0.0 {
+            let (v, _) = self.eval(lo.0);
+            return Some(v);
+        }
+        None
+    }
+}
+
+/// The minimiser of the cubic through `(a, f_a, f'_a)` and `(b, f_b, f'_b)`, kept
+/// at least a tenth of the interval from either end (bisection when the cubic has
+/// no minimiser there or a value is not finite).
+fn cubic_minimizer((a, fa, da): (f64, f64, f64), (b, fb, db): (f64, f64, f64)) -> f64 {
+    let (lo, hi) = (a.min(b), a.max(b));
+    let margin = 0.1 * (hi - lo);
+    let mid = 0.5 * (a + b);
+    if !(fa.is_finite() && fb.is_finite() && da.is_finite() && db.is_finite()) {
+        return mid;
+    }
+    let d1 = da + db - 3.0 * (fa - fb) / (a - b);
+    let disc = d1 * d1 - da * db;
+    if disc < 0.0 {
+        return mid;
+    }
+    let d2 = (b - a).signum() * disc.sqrt();
+    let t = b - (b - a) * (db + d2 - d1) / (db - da + 2.0 * d2);
+    if t.is_finite() {
+        t.clamp(lo + margin, hi - margin)
+    } else {
+        mid
     }
 }
 
@@ -263,15 +417,63 @@ mod tests {
 
     #[test]
     fn lbfgs_solves_rosenbrock() {
-        let opt = Lbfgs {
-            max_iterations: 500,
-            ..Default::default()
-        };
-        let mut rec = Recorder::default();
-        let m = opt.minimize(&mut Rosenbrock, &[-1.2, 1.0, -0.5, 0.8], "rosenbrock", &mut rec);
-        assert!(m.value < 1e-12, "{m:?}");
-        assert!(m.x.iter().all(|v| (v - 1.0).abs() < 1e-5), "{m:?}");
-        assert_eq!(rec.progress.len(), m.iterations);
+        for line_search in [LineSearch::Armijo, LineSearch::StrongWolfe] {
+            let opt = Lbfgs {
+                max_iterations: 500,
+                line_search,
+                ..Default::default()
+            };
+            let mut rec = Recorder::default();
+            let m = opt.minimize(&mut Rosenbrock, &[-1.2, 1.0, -0.5, 0.8], "rosenbrock", &mut rec);
+            assert!(m.value < 1e-12, "{line_search:?}: {m:?}");
+            assert!(
+                m.x.iter().all(|v| (v - 1.0).abs() < 1e-5),
+                "{line_search:?}: {m:?}"
+            );
+            assert_eq!(rec.progress.len(), m.iterations);
+        }
+    }
+
+    /// The strong-Wolfe search ends at a step meeting both conditions, on a line
+    /// where the unit step is far too short (expansion) and one where it is far too
+    /// long (zoom), and leaves `x_new`, `g_new` at the accepted point.
+    #[test]
+    fn the_strong_wolfe_search_meets_both_conditions() {
+        // f(x) = x⁴/4 − x along d = 1 from 0: slope −1, minimum at 1.
+        struct Quartic;
+        impl Objective for Quartic {
+            fn value_and_gradient(&mut self, x: &[f64], g: &mut [f64]) -> f64 {
+                g[0] = x[0].powi(3) - 1.0;
+                x[0].powi(4) / 4.0 - x[0]
+            }
+        }
+        for (scale, what) in [(0.01, "expansion"), (50.0, "zoom")] {
+            let (x, d) = ([0.0], [scale]);
+            let (mut x_new, mut g_new, mut evaluations) = ([0.0], [0.0], 0);
+            let mut f = Quartic;
+            let mut line = Line {
+                f: &mut f,
+                x: &x,
+                value: 0.0,
+                slope: -scale,
+                d: &d,
+                x_new: &mut x_new,
+                g_new: &mut g_new,
+                evaluations: &mut evaluations,
+            };
+            let v = line.strong_wolfe().expect(what);
+            let step = x_new[0] / scale;
+            assert!(
+                v <= C1 * step * -scale,
+                "{what}: sufficient decrease at step {step}"
+            );
+            assert!(
+                (g_new[0] * scale).abs() <= C2 * scale,
+                "{what}: curvature at step {step}"
+            );
+            assert_eq!(v, x_new[0].powi(4) / 4.0 - x_new[0], "{what}");
+            assert_eq!(g_new[0], x_new[0].powi(3) - 1.0, "{what}");
+        }
     }
 
     #[test]

@@ -140,6 +140,7 @@ impl GpConfig {
             FitMethod::Lbfgs {
                 max_iterations,
                 value_tolerance,
+                ..
             } => {
                 if max_iterations == 0 {
                     return Err(Error::invalid("optimizer.max_iterations", "must be at least 1"));

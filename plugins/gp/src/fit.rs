@@ -21,7 +21,7 @@
 //! ```
 
 use ebpilco_api::Observer;
-use ebpilco_api::optim::{Adam, Lbfgs, Objective};
+use ebpilco_api::optim::{Adam, Lbfgs, LineSearch, Objective};
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +40,9 @@ pub enum FitMethod {
         /// Relative decrease of the loss at which to stop.
         #[serde(default = "default_value_tolerance")]
         value_tolerance: f64,
+        /// `armijo` (default) or `strong_wolfe` (`ebpilco bench fit` compares them).
+        #[serde(default, skip_serializing_if = "LineSearch::is_armijo")]
+        line_search: LineSearch,
     },
     /// Full-batch Adam, the MC-PILCO reference's schedule (lr 0.01, 1501 epochs).
     Adam {
@@ -70,6 +73,7 @@ impl Default for FitMethod {
         FitMethod::Lbfgs {
             max_iterations: default_lbfgs_iterations(),
             value_tolerance: default_value_tolerance(),
+            line_search: LineSearch::Armijo,
         }
     }
 }
@@ -379,12 +383,14 @@ pub fn fit_hyperparameters(
         FitMethod::Lbfgs {
             max_iterations,
             value_tolerance,
+            line_search,
         } => {
             let opt = Lbfgs {
                 max_iterations,
                 value_tolerance,
                 gradient_tolerance: 1e-7,
                 memory: 10,
+                line_search,
             };
             let m = opt.minimize(&mut nll, &theta0, task, observer);
             (m.x, m.value, m.iterations)
