@@ -222,3 +222,46 @@ fn assert_sod_keeps_fewer_within_20_percent(kept: &[usize], n: usize, e: [f64; 2
         );
     }
 }
+
+/// Both L-BFGS line searches fit the SE model on the same rollouts to the same
+/// optimum: log marginal likelihoods within 1e-4 of each other per GP, both fits
+/// predicting a fresh rollout equally well (velocity RMSE within 1 %).
+#[test]
+fn both_line_searches_reach_the_same_se_fit() {
+    use ebpilco::api::optim::LineSearch;
+    let (train, test) = (data(2, 1), data(1, 99));
+    let with = |line_search| GpConfig {
+        optimizer: FitMethod::Lbfgs {
+            max_iterations: 200,
+            value_tolerance: 1e-9,
+            line_search,
+        },
+        ..GpConfig::default()
+    };
+    let fitted = |line_search| {
+        let mut model = SpeedIntegrationGp::new(with(line_search)).unwrap();
+        let report = model
+            .fit(
+                &ebpilco::api::Plant::spec(&CartPoleOde::default()),
+                &train,
+                &mut Silent,
+            )
+            .unwrap();
+        (model, report)
+    };
+    let (armijo, a) = fitted(LineSearch::Armijo);
+    let (wolfe, w) = fitted(LineSearch::StrongWolfe);
+    for (oa, ow) in a.outputs.iter().zip(&w.outputs) {
+        assert!(
+            (oa.log_marginal_likelihood - ow.log_marginal_likelihood).abs() < 1e-4,
+            "{}: {} vs {}",
+            oa.name,
+            oa.log_marginal_likelihood,
+            ow.log_marginal_likelihood
+        );
+    }
+    let (ra, rw) = (velocity_rmse(&armijo, &test), velocity_rmse(&wolfe, &test));
+    for k in 0..2 {
+        assert!((ra[k] - rw[k]).abs() <= 0.01 * ra[k], "{ra:?} vs {rw:?}");
+    }
+}
