@@ -52,6 +52,7 @@ pub struct Progress<'a> {
 ///     max_iterations: 100,
 ///     gradient_tolerance: 1e-10,
 ///     value_tolerance: 0.0,
+///     ..Lbfgs::default()
 /// };
 /// let mut best = Best::default();
 /// let found = lbfgs.minimize(&mut Bowl, &[0.0, 1.0], "bowl", &mut best);
