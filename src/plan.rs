@@ -1,6 +1,6 @@
 //! `ebpilco plan`: one trajectory optimisation from the initial-state mean — on the
 //! config's model, or on the known robot itself (`--true-model`, a
-//! [`PlantModel`](ebpilco_plants::PlantModel)) — and, with `--episodes`, the plan's
+//! [`PlantModel`]) — and, with `--episodes`, the plan's
 //! feedback law run on the plant from noisy initial states: is the task feasible with
 //! this cost, horizon and success window?
 

@@ -1,6 +1,6 @@
 //! # ebpilco-macros
 //!
-//! `#[plugin(...)]`, re-exported as [`ebpilco_api::plugin`]: one attribute on a plugin's
+//! `#[plugin(...)]`, re-exported as `ebpilco_api::plugin`: one attribute on a plugin's
 //! trait impl registers it twice over — with `typetag`, so a config's
 //! `type = "Name"` builds it, and in ebpilco's registry of
 //! [`PluginInfo`](../ebpilco_api/registry/struct.PluginInfo.html), so `ebpilco plugins`

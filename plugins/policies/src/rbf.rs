@@ -634,7 +634,7 @@ impl Policy for RbfPolicy {
     /// paper's objective from `s = σ_y` (the targets' spread), `σ = σ_y/10` and the
     /// basis on the data (see [`ebpilco_api::BayesianPretrain::basis_from_data`]),
     /// `μ_w` minimised exactly (see [`BayesianObjective`]); then `w = μ_w`. Targets are the unsquashed inputs
-    /// (see [`MAX_SQUASHED_FRACTION`]).
+    /// (pulled inside 99.5 % of the half-range first, where tanh still inverts).
     fn pretrain(
         &mut self,
         data: &Demonstrations,
