@@ -130,17 +130,15 @@ impl TrialMetrics for PretrainMetrics {
     }
 
     fn from_details(d: &Details) -> Option<Self> {
-        let replan = match (d.get("replan_cost"), d.get("replan_iterations")) {
-            (Some(c), Some(k)) => Some((c, k as usize)),
-            _ => None,
-        };
         Some(PretrainMetrics {
             points: d.get("pretrain_points")? as usize,
             input_rmse: d.get("pretrain_input_rmse")?,
             objective: d.get("pretrain_objective")?,
             iterations: d.get("pretrain_iterations")? as usize,
             seconds: d.get("pretrain_seconds")?,
-            replan,
+            replan: d
+                .pair("replan_cost", "replan_iterations")
+                .map(|(c, k)| (c, k as usize)),
         })
     }
 }

@@ -34,6 +34,12 @@ impl Details {
         self.0.iter().find(|(k, _)| k == name).map(|(_, v)| *v)
     }
 
+    /// The values named `a` and `b`, when both were written (an optional pair of
+    /// entries, such as a step and its cost).
+    pub fn pair(&self, a: &str, b: &str) -> Option<(f64, f64)> {
+        Some((self.get(a)?, self.get(b)?))
+    }
+
     /// Appends `other`'s entries after these.
     pub fn extend(&mut self, other: Details) {
         self.0.extend(other.0);

@@ -51,23 +51,20 @@ impl TrialMetrics for McPilcoTrialMetrics {
     }
 
     fn from_details(d: &Details) -> Option<Self> {
-        let reverted = match (d.get("reverted_to_step"), d.get("reverted_to_step_cost")) {
-            (Some(k), Some(c)) => Some((k as usize, c)),
-            _ => None,
-        };
         Some(McPilcoTrialMetrics {
             optimization_steps: d.get("optimization_steps")? as usize,
             initial_particle_cost: d.get("initial_particle_cost")?,
             final_particle_cost: d.get("final_particle_cost")?,
             final_particle_cost_std: d.get("final_particle_cost_std")?,
             reinitializations: d.get("reinitializations")? as usize,
-            reverted_to: reverted,
+            reverted_to: d
+                .pair("reverted_to_step", "reverted_to_step_cost")
+                .map(|(k, c)| (k as usize, c)),
             particle_steps: d.get("particle_steps").map(|s| s as usize),
             backtracks: d.get("backtracks").map_or(0, |b| b as usize),
-            acceptance: match (d.get("accept_start_cost"), d.get("accept_end_cost")) {
-                (Some(start_cost), Some(end_cost)) => Some(Acceptance { start_cost, end_cost }),
-                _ => None,
-            },
+            acceptance: d
+                .pair("accept_start_cost", "accept_end_cost")
+                .map(|(start_cost, end_cost)| Acceptance { start_cost, end_cost }),
         })
     }
 }
