@@ -8,7 +8,9 @@
 //! `summary.json`, `log.txt`, the plant's file copies, and the final trial's
 //! `trajectory.csv`, `policy.json` and `model.json` (what `apply` and the trajectory
 //! figures of `compare` read; the two JSON files rewritten without indentation if a
-//! run wrote them indented).
+//! run wrote them indented). The model is the bulk of a compact folder (its GP
+//! training sets); a folder compacted without it still replays and aggregates, and
+//! `compare` names its trajectory figure as skipped.
 //!
 //! A compacted folder stays a finished run: its `summary.json` lists every trial,
 //! which is the completion marker `repeat` (skips the seed) and `run --resume`
@@ -37,9 +39,10 @@ pub struct Compacted {
 }
 
 /// Compacts the finished run in `dir` (see the module documentation), holding its
-/// lock; a folder compacted before loses nothing more. Refuses a run that has not
-/// finished every trial (its resume state is still needed).
-pub fn compact(dir: &Path) -> Result<Compacted> {
+/// lock; the final trial's `model.json` goes too unless `keep_model`. A folder
+/// compacted before loses nothing more. Refuses a run that has not finished every
+/// trial (its resume state is still needed).
+pub fn compact(dir: &Path, keep_model: bool) -> Result<Compacted> {
     let run = discover::read_run(dir)?;
     if !run.is_complete() {
         bail!(
@@ -55,6 +58,10 @@ pub fn compact(dir: &Path) -> Result<Compacted> {
     for t in 0..run.expected_trials {
         let trial = dir.join(format!("trial_{t:03}"));
         let last = t + 1 == run.expected_trials;
+        if !trial.exists() {
+            // A clone of a compacted folder: git keeps no empty trial folders.
+            continue;
+        }
         let entries =
             std::fs::read_dir(&trial).with_context(|| format!("{}: cannot list", trial.display()))?;
         for entry in entries {
@@ -62,7 +69,8 @@ pub fn compact(dir: &Path) -> Result<Compacted> {
                 .with_context(|| format!("{}: cannot list", trial.display()))?
                 .path();
             let name = file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-            if !file.is_file() || (last && FINAL_FILES.contains(&name)) {
+            let kept = last && FINAL_FILES.contains(&name) && (keep_model || name != "model.json");
+            if !file.is_file() || kept {
                 continue;
             }
             let size = std::fs::metadata(&file).map_or(0, |m| m.len());

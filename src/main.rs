@@ -144,6 +144,11 @@ enum Command {
         /// `final` also compacts seeds finished earlier.
         #[arg(long, value_enum, default_value_t = Keep::All)]
         keep: Keep,
+        /// With `--keep final`: only these seeds (as --seeds) keep the final trial's
+        /// model.json, the bulk of a compact folder (`compare` draws the trajectory
+        /// figures of these seeds only). Default: every seed.
+        #[arg(long)]
+        models: Option<String>,
         #[command(flatten)]
         compose: ComposeArgs,
     },
@@ -478,10 +483,17 @@ fn run(cli: Cli) -> Result<()> {
             shard,
             name,
             keep,
+            models,
             compose,
         } => {
+            if models.is_some() && keep != Keep::Final {
+                bail!(
+                    "--models applies to --keep final (the compact form); with --keep all every model is kept"
+                );
+            }
             let opts = RepeatOptions {
                 keep,
+                model_seeds: models.as_deref().map(parse_seeds).transpose()?,
                 configs,
                 name,
                 overrides: compose.overrides(),

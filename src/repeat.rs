@@ -51,6 +51,9 @@ pub struct RepeatOptions {
     pub shard: Option<Shard>,
     /// What each finished seed's folder keeps.
     pub keep: Keep,
+    /// With [`Keep::Final`], the seeds whose final `model.json` is kept (`None`:
+    /// every seed's).
+    pub model_seeds: Option<Vec<u64>>,
 }
 
 /// What a finished seed's folder keeps.
@@ -201,7 +204,7 @@ pub fn repeat(opts: &RepeatOptions) -> Result<()> {
     );
     let mut failures = Vec::new();
     for job in &skipped {
-        let note = match compact_if_asked(job, opts.keep) {
+        let note = match compact_if_asked(job, opts) {
             Ok(note) if note.is_empty() => "(already complete)".to_string(),
             Ok(note) => format!("(already complete; {note})"),
             Err(e) => {
@@ -256,7 +259,7 @@ fn run_all(jobs: Vec<Job>, opts: &RepeatOptions) -> Result<Vec<String>> {
         drop(tx);
         for (job, outcome) in rx {
             let outcome = match outcome {
-                Outcome::Done(_) => match compact_if_asked(&job, opts.keep) {
+                Outcome::Done(_) => match compact_if_asked(&job, opts) {
                     Ok(note) => Outcome::Done(note),
                     Err(e) => Outcome::Failed(format!("{e:#}")),
                 },
@@ -385,11 +388,15 @@ fn stop_with_parent(_cmd: &mut Command) {}
 
 /// Compacts the finished seed's folder if `keep` asks for it; a note for its line
 /// (empty when nothing was removed).
-fn compact_if_asked(job: &Job, keep: Keep) -> Result<String> {
-    if keep == Keep::All {
+fn compact_if_asked(job: &Job, opts: &RepeatOptions) -> Result<String> {
+    if opts.keep == Keep::All {
         return Ok(String::new());
     }
-    let done = crate::compact::compact(&job.dir)?;
+    let keep_model = opts
+        .model_seeds
+        .as_ref()
+        .is_none_or(|seeds| seeds.contains(&job.seed));
+    let done = crate::compact::compact(&job.dir, keep_model)?;
     Ok(if done.files == 0 {
         String::new()
     } else {

@@ -178,6 +178,10 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         again.contains("0 to run, 3 already complete") && !again.contains("compacted: "),
         "{again}"
     );
+    // As a clone has it (no empty trial folders), the folder compacts again.
+    std::fs::remove_dir(one.join("short/seed3/trial_000")).unwrap();
+    let again = repeat_again(&["--keep", "final"]);
+    assert!(!again.contains("not compacted"), "{again}");
     // `run --resume` honours the completion marker: nothing is run or rewritten.
     let seed2 = one.join("short/seed2");
     let trajectory = std::fs::read(seed2.join("trial_002/trajectory.csv")).unwrap();
@@ -210,7 +214,7 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         "--max-trials",
         "1",
     ]));
-    let err = format!("{:#}", ebpilco::compact::compact(&unfinished).unwrap_err());
+    let err = format!("{:#}", ebpilco::compact::compact(&unfinished, true).unwrap_err());
     assert!(err.contains("the run has finished 1 of 3 trials"), "{err}");
     assert!(unfinished.join("trial_000/state.json").is_file());
 
@@ -234,6 +238,46 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name}");
         assert!(bytes.len() > 10_000, "{name}: {} bytes", bytes.len());
     }
+
+    // `--models 1` drops the other seeds' final models; they still replay and
+    // aggregate, and `compare` names their trajectory figures as skipped.
+    let err = stderr(&ebpilco(&[
+        "repeat",
+        s(&cfg),
+        "--seeds",
+        "1..=3",
+        "--out",
+        s(&one),
+        "--models",
+        "1",
+    ]));
+    assert!(err.contains("--models applies to --keep final"), "{err}");
+    let text = repeat_again(&["--keep", "final", "--models", "1"]);
+    assert!(text.contains("compacted: 1 files"), "{text}");
+    for (seed, kept) in [(1, true), (2, false), (3, false)] {
+        let model = one.join(format!("short/seed{seed}/trial_002/model.json"));
+        assert_eq!(model.is_file(), kept, "seed {seed}");
+    }
+    assert_eq!(
+        without_seconds(&before),
+        without_seconds(&json(&one.join("summary.json")))
+    );
+    ok(&ebpilco(&["apply", s(&seed2), "--episodes", "1"]));
+    let plots = tmp.path().join("plots-models");
+    let text = ok(&ebpilco(&[
+        "compare",
+        s(&one),
+        "--out",
+        s(&plots),
+        "--particles",
+        "100",
+    ]));
+    assert!(plots.join("trajectory_short_seed1.png").is_file(), "{text}");
+    assert!(!plots.join("trajectory_short_seed2.png").exists(), "{text}");
+    assert!(
+        text.contains("seed 2: skipped") && text.contains("model.json"),
+        "{text}"
+    );
 }
 
 #[test]
