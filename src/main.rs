@@ -38,7 +38,8 @@ struct ComposeArgs {
     /// dotted, stages numbered from 1 as in `[[stages]] #4`: `stages.4.optimizer.lr=0.01`,
     /// `plant.urdf=robot.urdf`, `seed=3`. VALUE is parsed as a TOML value (number, bool,
     /// array, quoted string), else taken as a bare string. A relative path given here is
-    /// relative to the working directory.
+    /// relative to the working directory. `~KEY` deletes a key or table, so its
+    /// default applies (`--set '~model.sod'`).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
 }

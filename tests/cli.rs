@@ -339,3 +339,18 @@ fn check_prints_settings_not_runtime_state() {
         "{err}"
     );
 }
+
+/// `--set ~KEY` deletes a table the config wrote, so the default (here: the exact GP,
+/// no subset of data) is what `check` resolves; a key that is not there is named.
+#[test]
+fn set_tilde_restores_a_default() {
+    let cfg = "models/cartpole/eb-mc-pilco.toml";
+    assert!(stdout(&ebpilco(&["check", cfg])).contains("[model.sod]"));
+    let text = stdout(&ebpilco(&["check", cfg, "--set", "~model.sod"]));
+    assert!(!text.contains("sod") && text.contains("[model]"), "{text}");
+    let err = stderr(&ebpilco(&["check", cfg, "--set", "~model.sod.width"]));
+    assert!(
+        err.contains("--set ~model.sod.width") && err.contains("`sod` has no `width`"),
+        "{err}"
+    );
+}

@@ -16,6 +16,10 @@
 //! - `--set` keys are dotted paths with the same 1-based numbers
 //!   (`stages.4.optimizer.lr`); the value is parsed as a TOML value (`3`, `0.01`,
 //!   `true`, `[1, 2]`, `"x"`), else taken as a bare string.
+//! - `--set ~KEY` (Hydra's syntax) deletes a key or table the layers below wrote, so a
+//!   default takes its place again (`--set ~model.sod`: the exact GP); deleting a key
+//!   that is not there is an error, and an array element cannot be deleted (set the
+//!   whole array instead).
 //!
 //! Every value remembers where it came from (file and line, or `--set KEY`), so an
 //! error found while deserialising the merged document names the file and line that
@@ -434,6 +438,9 @@ fn parse_value(text: &str) -> Value {
 
 /// Applies one `--set KEY=VALUE`.
 fn apply_set(layer: &mut Layer, assignment: &str) -> Result<(), ConfigError> {
+    if let Some(key) = assignment.trim().strip_prefix('~') {
+        return apply_delete(layer, key.trim());
+    }
     let Some((key, text)) = assignment.split_once('=') else {
         return Err(error(
             Source::Set(assignment.to_string()),
@@ -461,6 +468,56 @@ fn apply_set(layer: &mut Layer, assignment: &str) -> Result<(), ConfigError> {
         },
     );
     Ok(())
+}
+
+/// `--set ~KEY`: removes the key (and what is under it) from the document.
+fn apply_delete(layer: &mut Layer, key: &str) -> Result<(), ConfigError> {
+    let fail = |message: String| error(Source::Set(format!("~{key}")), None, None, message);
+    let segs: Vec<&str> = key.split('.').map(str::trim).collect();
+    if key.contains('=') || segs.iter().any(|s| s.is_empty()) {
+        return Err(fail(
+            "expected ~KEY (no value): dotted names (and 1-based numbers), none of them empty".into(),
+        ));
+    }
+    let mut path = Vec::new();
+    delete_in_table(&mut layer.doc, "the config", &segs, &mut path).map_err(fail)?;
+    layer.origins.retain(|k, _| !k.starts_with(&path));
+    Ok(())
+}
+
+fn delete_in_table(table: &mut Table, name: &str, segs: &[&str], path: &mut Vec<Seg>) -> Result<(), String> {
+    let (first, rest) = segs.split_first().expect("a key has a first segment");
+    path.push(Seg::Key(first.to_string()));
+    if rest.is_empty() {
+        return match table.remove(*first) {
+            Some(_) => Ok(()),
+            None => Err(format!("{name} has no `{first}`: there is nothing to delete")),
+        };
+    }
+    match table.get_mut(*first) {
+        Some(slot) => delete_in_value(slot, first, rest, path),
+        None => Err(format!("{name} has no `{first}`: there is nothing to delete")),
+    }
+}
+
+fn delete_in_value(slot: &mut Value, name: &str, segs: &[&str], path: &mut Vec<Seg>) -> Result<(), String> {
+    match slot {
+        Value::Table(t) => delete_in_table(t, &format!("`{name}`"), segs, path),
+        Value::Array(items) => {
+            let index = element_index(name, segs[0], items.len())?;
+            if segs.len() == 1 {
+                return Err(format!(
+                    "an element of `{name}` cannot be deleted: set the whole array instead"
+                ));
+            }
+            path.push(Seg::Index(index));
+            delete_in_value(&mut items[index], segs[0], &segs[1..], path)
+        }
+        other => Err(format!(
+            "`{name}` holds {} {other}, not a table: there is nothing under it to delete",
+            article(other.type_str())
+        )),
+    }
 }
 
 fn set_in_table(table: &mut Table, segs: &[&str], value: Value, path: &mut Vec<Seg>) -> Result<(), String> {

@@ -263,6 +263,52 @@ fn bad_set_keys_are_named() {
     }
 }
 
+#[test]
+fn set_tilde_deletes_what_the_layers_below_wrote() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "base.toml", BASE);
+    let variant = write(
+        dir.path(),
+        "variant.toml",
+        "extends = \"base.toml\"\n[plant]\nmass = 3.0\n[stages.2.optimizer]\nlr = 0.5\n",
+    );
+    // A key the variant wrote goes, whatever the base said; so does a whole table,
+    // and a key inside an array element (1-based); later assignments see the result.
+    let d = doc(
+        &variant,
+        &set(&["~plant.mass", "~stages.2.optimizer.steps", "~name", "name=again"]),
+    );
+    assert!(!at(&d, "plant").as_table().unwrap().contains_key("mass"));
+    assert_eq!(at(&d, "plant.length").as_float(), Some(2.0));
+    assert_eq!(at(&d, "stages.1.optimizer.lr").as_float(), Some(0.5));
+    assert!(
+        !at(&d, "stages.1.optimizer")
+            .as_table()
+            .unwrap()
+            .contains_key("steps")
+    );
+    assert_eq!(at(&d, "name").as_str(), Some("again"));
+    let d = doc(&variant, &set(&["~stages.2.optimizer"]));
+    assert!(!at(&d, "stages.1").as_table().unwrap().contains_key("optimizer"));
+    let cases = [
+        (
+            "~plant.colour",
+            "`plant` has no `colour`: there is nothing to delete",
+        ),
+        ("~optimizer.lr", "the config has no `optimizer`"),
+        ("~stages.2", "an element of `stages` cannot be deleted"),
+        ("~stages.3.trials", "there is no [[stages]] #3"),
+        ("~seed.x", "`seed` holds an integer 1, not a table"),
+        ("~plant..mass", "none of them empty"),
+        ("~seed=1", "expected ~KEY (no value)"),
+    ];
+    for (arg, message) in cases {
+        let e = err(&variant, &set(&[arg]));
+        assert_eq!(e.file, PathBuf::from(format!("--set {arg}")), "{e}");
+        assert!(e.message.contains(message), "{arg}: {e}");
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 #[allow(dead_code)]
