@@ -83,7 +83,7 @@ fn joint_order_and_actuation_follow_the_config() {
     assert_eq!(spec.input_names, ["pole1_effort", "cart_effort"]);
     assert_eq!(
         spec.input_bounds,
-        [Bounds::symmetric(2.0), Bounds::symmetric(10.0)]
+        [Bounds::symmetric(2.0), Bounds::symmetric(20.0)]
     );
     // A state written in this order reads back in this order.
     let x0 = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];

@@ -100,8 +100,8 @@ fn energy_drift(richardson: bool, substeps: usize) -> f64 {
 
 #[test]
 fn double_cartpole_without_damping_conserves_energy() {
-    // Measured: 4.5e-4 with the defaults (25 substeps, Richardson); plain rapier at
-    // 100 substeps: 6.6e-3.
+    // Measured: 3.6e-4 with the defaults (25 substeps, Richardson); plain rapier at
+    // 100 substeps: 5.0e-3.
     let drift = energy_drift(true, ebpilco_rapier::DEFAULT_SUBSTEPS);
     assert!(drift < 1e-2, "relative energy drift {drift}");
     let plain = energy_drift(false, 100);
