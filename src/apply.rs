@@ -160,7 +160,7 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let x0_std = opts
         .x0_std
         .as_deref()
-        .map(|given| crate::episodes::x0_std_per_state(given, &spec, cfg.rollout.x0_var))
+        .map(|given| crate::episodes::x0_std_per_state(given, &spec, &cfg.rollout.x0_var))
         .transpose()?;
     let episodes = Episodes {
         x_mean: &x_mean,

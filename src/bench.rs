@@ -311,7 +311,7 @@ pub fn step_report(
                             policy: &policy,
                             cost: Some(cost.as_ref()),
                             x0_mean: &[0.0; 4],
-                            x0_var: 1e-4,
+                            x0_std: &[1e-4f64.sqrt(); 4],
                         };
                         step.value_and_gradient(&sim, 0.25, &mut rng, &mut grad)
                             .expect("step");

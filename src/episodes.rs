@@ -52,7 +52,7 @@ impl Episodes<'_> {
                 let mut rng = trial_rng(self.seed, episode);
                 let x0 = match self.x0_std {
                     Some(std) => sample_x0_per_state(self.x_mean, std, &mut rng)?,
-                    None => sample_x0(self.x_mean, self.settings.x0_var, &mut rng)?,
+                    None => sample_x0(self.x_mean, &self.settings.x0_var, &mut rng)?,
                 };
                 let rollout = closed_loop(
                     plant,
@@ -81,7 +81,11 @@ impl Episodes<'_> {
 /// single value for the generalised positions (the angles included), the
 /// velocities keeping `x0_var`'s std (a plant that names no position–velocity pairs
 /// takes the value for every state). Each value must be finite and ≥ 0.
-pub fn x0_std_per_state(given: &[f64], spec: &ebpilco_api::SystemSpec, x0_var: f64) -> Result<Vec<f64>> {
+pub fn x0_std_per_state(
+    given: &[f64],
+    spec: &ebpilco_api::SystemSpec,
+    x0_var: &ebpilco_api::rollout::InitialVariance,
+) -> Result<Vec<f64>> {
     if let Some(bad) = given.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
         bail!("--x0-std: {bad} is not a finite std ≥ 0");
     }
@@ -91,7 +95,7 @@ pub fn x0_std_per_state(given: &[f64], spec: &ebpilco_api::SystemSpec, x0_var: f
             if spec.position_velocity.is_empty() {
                 return Ok(vec![*one; nx]);
             }
-            let mut std = vec![x0_var.sqrt(); nx];
+            let mut std = x0_var.stds(nx)?;
             for pv in &spec.position_velocity {
                 std[pv.position] = *one;
             }

@@ -53,15 +53,15 @@ impl Perturbations {
     };
 }
 
-/// The particles and their initial-state distribution `N(x0_mean, x0_var·I)`.
+/// The particles and their initial-state distribution `N(x0_mean, diag(x0_std²))`.
 #[derive(Debug, Clone, Copy)]
 pub struct ParticleStart<'a> {
     /// Number of particles.
     pub particles: usize,
     /// Mean of the initial state.
     pub x0_mean: &'a [f64],
-    /// Variance of each initial-state entry.
-    pub x0_var: f64,
+    /// Standard deviation of each initial-state entry.
+    pub x0_std: &'a [f64],
 }
 
 /// `start.particles` particles over `states` states (`states − 1` model transitions)
@@ -82,7 +82,7 @@ pub fn simulate_particles(
         policy,
         cost: None,
         x0_mean: start.x0_mean,
-        x0_var: start.x0_var,
+        x0_std: start.x0_std,
     };
     rollout.forward(&sim, 0.0, rng)?;
     Ok(Particles {

@@ -354,3 +354,36 @@ fn set_tilde_restores_a_default() {
         "{err}"
     );
 }
+
+/// `rollout.x0_var` takes one variance or one per state: equal per-state values replay
+/// exactly the episodes of the single value, a zero variance pins that entry, and a
+/// wrong count or type is named.
+#[test]
+fn the_initial_variance_is_one_value_or_one_per_state() {
+    let run = "models/pendubot/results/gp-ilqr/seed1";
+    let replay = |set: &str| {
+        let out = stdout(&ebpilco(&["apply", run, "--episodes", "3", "--set", set]));
+        let line = out.lines().last().unwrap().to_string();
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        v["costs"].clone()
+    };
+    let same = replay("rollout.x0_var=0.0004");
+    assert_eq!(same, replay("rollout.x0_var=[0.0004, 0.0004, 0.0004, 0.0004]"));
+    assert_ne!(same, replay("rollout.x0_var=[0.0004, 0.0, 0.0004, 0.0004]"));
+    for (value, message) in [
+        ("[0.0004, 0.0004]", "rollout.x0_var: expected 4 values, got 2"),
+        ("\"wide\"", "a variance (a number) or one variance per state"),
+        (
+            "[0.0004, -1.0, 0.0004, 0.0004]",
+            "a variance must be a finite number ≥ 0, got -1",
+        ),
+    ] {
+        let err = stderr(&ebpilco(&[
+            "check",
+            "models/pendubot/gp-ilqr.toml",
+            "--set",
+            &format!("rollout.x0_var={value}"),
+        ]));
+        assert!(err.contains(message), "{value}: {err}");
+    }
+}

@@ -66,7 +66,7 @@ fn gradient_error(
                     policy,
                     cost: Some(cost),
                     x0_mean: x0,
-                    x0_var: 1e-4,
+                    x0_std: &[1e-4f64.sqrt(); 4],
                 },
                 dropout,
                 &mut rng,
@@ -176,21 +176,22 @@ fn pendubot_particle_gradient_matches_finite_differences() {
 fn forward_only_particles_match_the_optimisers() {
     let (model, policy, cost) = cartpole();
     let cost = cost.as_ref();
-    let sim = |cost, x0_var| Simulation {
+    let (spread, none) = ([1e-4f64.sqrt(); 4], [0.0; 4]);
+    let sim = |cost, x0_std| Simulation {
         model: &model,
         policy: &policy,
         cost,
         x0_mean: &[0.0; 4],
-        x0_var,
+        x0_std,
     };
     let (m, steps) = (7, 30);
     let mut batched = ParticleRollout::new(&model, &policy, m, steps).unwrap();
     let mut single = ParticleRollout::forward_only(&model, m, steps).unwrap();
     let (j_batched, _) = batched
-        .forward(&sim(Some(cost), 1e-4), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .forward(&sim(Some(cost), &spread), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap();
     let (j_single, _) = single
-        .forward(&sim(Some(cost), 1e-4), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .forward(&sim(Some(cost), &spread), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap();
     assert!(
         (j_batched - j_single).abs() < 1e-10 * j_batched.abs(),
@@ -209,7 +210,7 @@ fn forward_only_particles_match_the_optimisers() {
 
     single.set_model_sampling(false);
     let (j_none, spread) = single
-        .forward(&sim(None, 0.0), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
+        .forward(&sim(None, &none), 0.0, &mut ChaCha8Rng::seed_from_u64(9))
         .unwrap();
     assert_eq!((j_none, spread), (0.0, 0.0), "no cost: no estimate");
     for t in 0..steps {
@@ -224,7 +225,7 @@ fn forward_only_particles_match_the_optimisers() {
     }
     assert!(
         single
-            .forward(&sim(None, 0.0), 0.25, &mut ChaCha8Rng::seed_from_u64(9))
+            .forward(&sim(None, &none), 0.25, &mut ChaCha8Rng::seed_from_u64(9))
             .is_err()
     );
     let mut grad = vec![0.0; policy.parameters().len()];

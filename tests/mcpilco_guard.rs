@@ -2,7 +2,8 @@
 //! ends with the parameters of its best step when `revert_ratio` is on, and with its
 //! last parameters (the reference) when it is off; with `backtrack_ratio` it goes
 //! back to its best parameters at the first step that exceeds the ratio; with
-//! `accept_particles` it ends with its start unless its end costs less on common draws.
+//! `accept_particles` it ends with its start unless its end costs less on common draws;
+//! with `common_draws` every step simulates the same particles.
 
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
@@ -62,7 +63,7 @@ fn optimize(
                 cost,
                 spec,
                 x0_mean: &[0.0; 4],
-                x0_var: 1e-4,
+                x0_std: &[1e-4f64.sqrt(); 4],
                 steps: 30,
             },
             true,
@@ -229,4 +230,48 @@ fn the_acceptance_test_keeps_the_start_unless_the_end_costs_less_on_common_draws
     assert_eq!(c.start_cost, c.end_cost);
     assert!(c.kept_start());
     assert_eq!(same.parameters(), initial.parameters());
+}
+
+#[test]
+fn common_draws_make_the_particle_cost_a_function_of_the_parameters() {
+    let (model, initial, spec, saturating) = setup();
+    let uphill = UphillCost {
+        inner: saturating.clone_cost(),
+    };
+    let with = |common: bool, backtrack: f64| McPilco {
+        lr_min: 0.05 / 4.0,
+        backtrack_ratio: backtrack,
+        common_draws: common,
+        ..settings(0.05, 150, 0.0)
+    };
+    // After a backtrack the next step evaluates the best step's parameters again: on
+    // common draws it costs what that step cost, to the last bit; on fresh draws it
+    // does not (20 particles drawn anew).
+    let next_after_backtrack = |report: &OptimizationReport| {
+        let j: Vec<f64> = report.costs.iter().map(|c| c.0).collect();
+        let k = (1..j.len())
+            .find(|&k| j[k] > 1.1 * j[..k].iter().copied().fold(f64::INFINITY, f64::min))
+            .expect("the climb must cross 1.1 × its best");
+        let best = j[..k].iter().copied().fold(f64::INFINITY, f64::min);
+        (best, j[k + 1])
+    };
+    let (_, common) = optimize(&with(true, 1.1), &initial, &model, &uphill, &spec);
+    assert!(common.backtracks >= 1);
+    let (best, again) = next_after_backtrack(&common);
+    assert_eq!(again, best);
+    let (_, fresh) = optimize(&with(false, 1.1), &initial, &model, &uphill, &spec);
+    let (best, again) = next_after_backtrack(&fresh);
+    assert_ne!(again, best);
+
+    // A descent on one deterministic objective at a small rate: every step lowers the
+    // particle cost, which fresh draws do not (their estimate moves with the draws).
+    let small = |common: bool| McPilco {
+        common_draws: common,
+        ..settings(0.002, 40, 0.0)
+    };
+    let rises = |r: &OptimizationReport| r.costs.windows(2).filter(|w| w[1].0 > w[0].0).count();
+    let (_, common) = optimize(&small(true), &initial, &model, saturating.as_ref(), &spec);
+    let (_, fresh) = optimize(&small(false), &initial, &model, saturating.as_ref(), &spec);
+    assert_eq!(rises(&common), 0, "{:?}", common.costs);
+    assert!(rises(&fresh) > 0, "{:?}", fresh.costs);
 }

@@ -68,7 +68,7 @@ fn a_pretrained_policy_reproduces_the_ilqr_inputs_on_its_trajectory() {
         ParticleStart {
             particles: 10,
             x0_mean: &x0,
-            x0_var: 1e-4,
+            x0_std: &[1e-4f64.sqrt(); 4],
         },
         STEPS,
         Perturbations::PARTICLES,
@@ -155,7 +155,7 @@ fn input_noise_perturbs_the_states_but_not_the_recorded_controller_inputs() {
             ParticleStart {
                 particles: 2,
                 x0_mean: &x0,
-                x0_var: 0.0,
+                x0_std: &[0.0; 4],
             },
             STEPS,
             perturb,

@@ -95,10 +95,11 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
     };
     let times = col("t")?;
     let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let x0_std = cfg.rollout.x0_var.stds(x0.len())?;
     let start = ParticleStart {
         particles,
         x0_mean: &x0,
-        x0_var: cfg.rollout.x0_var,
+        x0_std: &x0_std,
     };
     let pred = predict_particles(model.as_ref(), policy.as_ref(), start, rows.len(), seed)
         .with_context(|| format!("predicting with {}", model_file.display()))?;

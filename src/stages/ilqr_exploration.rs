@@ -232,7 +232,7 @@ impl Stage for IlqrExploration {
             .iter()
             .map(|b| self.noise_fraction * (0.5 * (b.upper - b.lower)))
             .collect();
-        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng)?;
+        let x0 = sample_x0(&x_mean, &ctx.rollout.x0_var, ctx.rng)?;
         let rollout = closed_loop(
             ctx.plant,
             &x0,

@@ -232,7 +232,7 @@ impl Stage for PretrainPolicy {
             ParticleStart {
                 particles: self.trajectories,
                 x0_mean: &x_mean,
-                x0_var: ctx.rollout.x0_var,
+                x0_std: &ctx.rollout.x0_var.stds(x_mean.len())?,
             },
             ctx.steps,
             Perturbations {

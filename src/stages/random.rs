@@ -43,7 +43,7 @@ impl Stage for RandomExploration {
         let bounds = ctx.spec.input_bounds.clone();
         let x0 = sample_x0(
             &ctx.rollout.mean(&ctx.plant.rest_state()),
-            ctx.rollout.x0_var,
+            &ctx.rollout.x0_var,
             ctx.rng,
         )?;
         let rollout = closed_loop(

@@ -3,7 +3,7 @@
 //! simulated demonstrations of pretraining — so that what is plotted and imitated is
 //! what the optimiser simulates.
 //!
-//! Each particle starts from `x0 ~ N(x0_mean, x0_var·I)`; at each step the policy acts
+//! Each particle starts from `x0 ~ N(x0_mean, diag(x0_std²))`; at each step the policy acts
 //! on the particle's (optionally noisy) state and the next state is sampled from the
 //! model as `x' = mean + √var ⊙ ε`, one standard-normal draw per particle and noise
 //! source ([`DynamicsModel::noise_sources`]), so entries that share a source (a position
@@ -18,7 +18,7 @@
 //! use rand::SeedableRng;
 //! // 100 particles over 60 states (59 transitions), forward only: no tapes kept.
 //! let mut rollout = ParticleRollout::forward_only(model, 100, 60)?;
-//! let sim = Simulation { model, policy, cost: None, x0_mean: &[0.0; 4], x0_var: 1e-4 };
+//! let sim = Simulation { model, policy, cost: None, x0_mean: &[0.0; 4], x0_std: &[0.01; 4] };
 //! rollout.forward(&sim, 0.0, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1))?;
 //! let last_states: &[f64] = &rollout.states[59]; // 100 × nx, row-major
 //! # Ok(()) }
@@ -33,7 +33,7 @@ use rand_distr::{Distribution, StandardNormal};
 const VAR_FLOOR: f64 = 1e-16;
 
 /// What the particles are simulated on: the model, the policy acting, the cost of
-/// each step, and the initial-state distribution `N(x0_mean, x0_var·I)`.
+/// each step, and the initial-state distribution `N(x0_mean, diag(x0_std²))`.
 #[derive(Clone, Copy)]
 pub struct Simulation<'a> {
     /// The dynamics the particles follow.
@@ -44,8 +44,8 @@ pub struct Simulation<'a> {
     pub cost: Option<&'a dyn Cost>,
     /// Mean of the initial state.
     pub x0_mean: &'a [f64],
-    /// Variance of each initial-state entry.
-    pub x0_var: f64,
+    /// Standard deviation of each initial-state entry.
+    pub x0_std: &'a [f64],
 }
 
 /// Buffers for `M` particles over `T` steps, reused across optimisation steps: the
@@ -239,7 +239,7 @@ impl ParticleRollout {
         self.m
     }
 
-    /// Simulates the particles of `sim` from `x0 ~ N(x0_mean, x0_var·I)` with fresh noise from
+    /// Simulates the particles of `sim` from `x0 ~ N(x0_mean, diag(x0_std²))` with fresh noise from
     /// `rng`, policy dropout `p_dropout` (rollouts with gradients only), and returns the cost
     /// estimate `J = Σ_t mean_particles c(x_t, u_t)` and `Σ_t std_particles c(x_t, u_t)`
     /// (both 0 without a cost).
@@ -249,21 +249,21 @@ impl ParticleRollout {
             policy,
             cost,
             x0_mean,
-            x0_var,
+            x0_std,
         } = *sim;
         let (m, nx, nu) = (self.m, self.nx, self.nu);
         crate::error::check_vector("particle initial mean", x0_mean, nx)?;
+        crate::error::check_vector("particle initial std", x0_std, nx)?;
         if p_dropout > 0.0 && !self.gradients {
             return Err(Error::invalid(
                 "ParticleRollout",
                 "dropout needs a rollout with gradients (ParticleRollout::new)",
             ));
         }
-        let x0_std = x0_var.max(0.0).sqrt();
         for p in 0..m {
             for i in 0..nx {
                 let e: f64 = StandardNormal.sample(rng);
-                self.states[0][p * nx + i] = x0_mean[i] + x0_std * e;
+                self.states[0][p * nx + i] = x0_mean[i] + x0_std[i] * e;
             }
         }
         let (mut total, mut spread) = (0.0, 0.0);

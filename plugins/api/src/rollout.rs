@@ -41,8 +41,96 @@ pub struct RolloutSettings {
     pub noise_std: f64,
     /// Mean of the initial state (default: the plant's rest state).
     pub x0_mean: Option<Vec<f64>>,
-    /// Variance of each initial-state entry (the reference: 1e-4).
-    pub x0_var: f64,
+    /// Variance of the initial state's entries (the reference: 1e-4 each).
+    pub x0_var: InitialVariance,
+}
+
+/// The variance of the initial state's entries around their mean, independent per
+/// entry: one value for every entry (`x0_var = 1e-4`) or one per state in the plant's
+/// state order (`x0_var = [0.01, 0.01, 1e-4, 0.01]`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum InitialVariance {
+    /// The same variance for every entry.
+    Same(f64),
+    /// One variance per state entry.
+    PerState(Vec<f64>),
+}
+
+impl<'de> Deserialize<'de> for InitialVariance {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = InitialVariance;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a variance (a number) or one variance per state (an array of numbers)")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> std::result::Result<Self::Value, E> {
+                Ok(InitialVariance::Same(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> std::result::Result<Self::Value, E> {
+                Ok(InitialVariance::Same(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> std::result::Result<Self::Value, E> {
+                Ok(InitialVariance::Same(v as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Self::Value, A::Error> {
+                let mut v = Vec::new();
+                while let Some(x) = seq.next_element::<f64>()? {
+                    v.push(x);
+                }
+                Ok(InitialVariance::PerState(v))
+            }
+        }
+        d.deserialize_any(Visit)
+    }
+}
+
+impl From<f64> for InitialVariance {
+    fn from(var: f64) -> Self {
+        InitialVariance::Same(var)
+    }
+}
+
+impl std::fmt::Display for InitialVariance {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InitialVariance::Same(v) => write!(f, "{v}"),
+            InitialVariance::PerState(v) => write!(f, "{v:?}"),
+        }
+    }
+}
+
+impl InitialVariance {
+    /// The standard deviation of each of `nx` entries; a variance that is negative or
+    /// not finite, or a count other than `nx`, is an error naming `rollout.x0_var`.
+    ///
+    /// ```
+    /// use ebpilco_api::rollout::InitialVariance;
+    /// assert_eq!(InitialVariance::Same(0.04).stds(2).unwrap(), [0.2, 0.2]);
+    /// assert_eq!(InitialVariance::PerState(vec![0.01, 0.0]).stds(2).unwrap(), [0.1, 0.0]);
+    /// assert!(InitialVariance::PerState(vec![0.01]).stds(2).is_err());
+    /// assert!(InitialVariance::Same(-1.0).stds(2).is_err());
+    /// ```
+    pub fn stds(&self, nx: usize) -> Result<Vec<f64>> {
+        let vars = match self {
+            InitialVariance::Same(v) => vec![*v; nx],
+            InitialVariance::PerState(v) => {
+                crate::error::check_vector("rollout.x0_var", v, nx)?;
+                v.clone()
+            }
+        };
+        if let Some(v) = vars.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+            return Err(Error::invalid(
+                "rollout.x0_var",
+                format!("a variance must be a finite number ≥ 0, got {v}"),
+            ));
+        }
+        Ok(vars.iter().map(|v| v.sqrt()).collect())
+    }
 }
 
 impl Default for RolloutSettings {
@@ -51,7 +139,7 @@ impl Default for RolloutSettings {
             horizon: 3.0,
             noise_std: 0.01,
             x0_mean: None,
-            x0_var: 1e-4,
+            x0_var: InitialVariance::Same(1e-4),
         }
     }
 }
@@ -78,12 +166,7 @@ impl RolloutSettings {
                 format!("must be a non-negative number, got {}", self.noise_std),
             ));
         }
-        if !(self.x0_var.is_finite() && self.x0_var >= 0.0) {
-            return Err(Error::invalid(
-                "rollout.x0_var",
-                format!("must be a non-negative number, got {}", self.x0_var),
-            ));
-        }
+        self.x0_var.stds(nx)?;
         if let Some(m) = &self.x0_mean {
             crate::error::check_vector("rollout.x0_mean", m, nx)?;
         }
@@ -104,23 +187,21 @@ impl RolloutSettings {
     }
 }
 
-/// Draws `x0 ~ N(mean, var·I)`; a negative or non-finite `var` is an error.
+/// Draws `x0 ~ N(mean, diag(var))`; an invalid `var` (see [`InitialVariance::stds`])
+/// is an error.
 ///
 /// ```
+/// use ebpilco_api::rollout::{InitialVariance, sample_x0};
 /// use rand::SeedableRng;
 /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-/// let x0 = ebpilco_api::rollout::sample_x0(&[0.0, 1.0], 1e-4, &mut rng).unwrap();
+/// let x0 = sample_x0(&[0.0, 1.0], &InitialVariance::Same(1e-4), &mut rng).unwrap();
 /// assert!((x0[1] - 1.0).abs() < 0.1);
-/// assert!(ebpilco_api::rollout::sample_x0(&[0.0], -1.0, &mut rng).is_err());
+/// let fixed = sample_x0(&[0.0, 1.0], &InitialVariance::PerState(vec![1e-4, 0.0]), &mut rng).unwrap();
+/// assert_eq!(fixed[1], 1.0);
+/// assert!(sample_x0(&[0.0], &InitialVariance::Same(-1.0), &mut rng).is_err());
 /// ```
-pub fn sample_x0(mean: &[f64], var: f64, rng: &mut impl Rng) -> Result<Vec<f64>> {
-    if !(var.is_finite() && var >= 0.0) {
-        return Err(Error::invalid(
-            "rollout.x0_var",
-            format!("must be a finite number ≥ 0, got {var}"),
-        ));
-    }
-    sample_x0_per_state(mean, &vec![var.sqrt(); mean.len()], rng)
+pub fn sample_x0(mean: &[f64], var: &InitialVariance, rng: &mut impl Rng) -> Result<Vec<f64>> {
+    sample_x0_per_state(mean, &var.stds(mean.len())?, rng)
 }
 
 /// Draws `x0_i ~ N(mean_i, std_i²)`, one draw per state in order (so equal stds

@@ -209,7 +209,7 @@ pub struct Preparation {
 ///     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {
 ///         let upper: Vec<f64> = ctx.spec.input_bounds.iter().map(|b| b.upper).collect();
 ///         let mean = ctx.rollout.mean(&ctx.plant.rest_state());
-///         let x0 = sample_x0(&mean, ctx.rollout.x0_var, ctx.rng)?;
+///         let x0 = sample_x0(&mean, &ctx.rollout.x0_var, ctx.rng)?;
 ///         let noise = ctx.rollout.noise_std;
 ///         let rollout = closed_loop(ctx.plant, &x0, ctx.steps, noise, ctx.rng, |_, _, _| Ok(upper.clone()))?;
 ///         Ok(TrialOutput { rollout, ..Default::default() })
@@ -225,7 +225,7 @@ pub struct Preparation {
 ///
 /// let mut plant = Rail { x: [0.0; 2] };
 /// let spec = plant.spec();
-/// let rollout = RolloutSettings { horizon: 1.0, x0_var: 0.0, ..Default::default() };
+/// let rollout = RolloutSettings { horizon: 1.0, x0_var: 0.0.into(), ..Default::default() };
 /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
 /// let ctx = TrialContext {
 ///     trial: 0,

@@ -96,6 +96,15 @@ pub struct McPilco {
     /// the common draws compare the two policies without that luck.
     #[serde(skip_serializing_if = "is_zero_count")]
     pub accept_particles: usize,
+    /// Simulate the same particles at every step of the optimisation: one seed, drawn
+    /// from the trial's stream when the optimisation starts, gives every step the same
+    /// initial states, model draws, measurement noise and dropout masks (PEGASUS's
+    /// fixed scenarios). The particle cost then changes from step to step only because
+    /// the parameters do, so the gradient is that of one deterministic objective and
+    /// the guards compare costs without the draws' luck. False (default, the
+    /// reference): fresh draws at every step.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub common_draws: bool,
 }
 
 /// Whether a count is at its "off" value of 0 (left out of a written config).
@@ -129,12 +138,13 @@ impl Default for McPilco {
             measurement_noise: 0.0,
             model_noise: false,
             accept_particles: 0,
+            common_draws: false,
         }
     }
 }
 
 /// What a policy optimisation works on: the model, the cost, the plant's
-/// interface, the initial-state distribution `N(x0_mean, x0_var·I)` and the number
+/// interface, the initial-state distribution `N(x0_mean, diag(x0_std²))` and the number
 /// of simulated steps.
 #[derive(Clone, Copy)]
 pub struct Task<'a> {
@@ -146,8 +156,8 @@ pub struct Task<'a> {
     pub spec: &'a SystemSpec,
     /// Mean of the initial state.
     pub x0_mean: &'a [f64],
-    /// Variance of each initial-state entry.
-    pub x0_var: f64,
+    /// Standard deviation of each initial-state entry.
+    pub x0_std: &'a [f64],
     /// Simulated steps per particle.
     pub steps: usize,
 }
@@ -160,7 +170,7 @@ impl<'a> Task<'a> {
             policy,
             cost: Some(self.cost),
             x0_mean: self.x0_mean,
-            x0_var: self.x0_var,
+            x0_std: self.x0_std,
         }
     }
 }
@@ -309,7 +319,7 @@ impl McPilco {
     }
 
     /// Optimises `policy` (initialised) on `task`'s model for its `steps` states
-    /// from `x0 ~ N(x0_mean, x0_var·I)` under its cost; `first` selects `first_steps`.
+    /// from `x0 ~ N(x0_mean, diag(x0_std²))` under its cost; `first` selects `first_steps`.
     pub fn optimize(
         &self,
         policy: &mut dyn Policy,
@@ -328,12 +338,17 @@ impl McPilco {
         let mut theta = policy.parameters();
         let mut grad = vec![0.0; theta.len()];
         let mut scales = vec![1.0; theta.len()];
+        // With common draws every evaluation below restarts this stream; otherwise the
+        // trial's stream runs on.
+        let common = self.common_draws.then(|| ChaCha8Rng::seed_from_u64(rng.random()));
 
         // The reference's initial cost (it uses the trial's dropout despite its name).
         let mut c_prev = f64::NAN;
         for _ in 0..NAN_RETRIES {
             let sim = task.simulation(&*policy);
-            if let Some((j, _)) = Self::finite_forward(&mut rollout, &sim, self.dropout, rng)? {
+            let mut fixed = common.clone();
+            let draws = fixed.as_mut().unwrap_or(&mut *rng);
+            if let Some((j, _)) = Self::finite_forward(&mut rollout, &sim, self.dropout, draws)? {
                 c_prev = j;
                 break;
             }
@@ -361,7 +376,9 @@ impl McPilco {
         let mut k = 0;
         while k < budget {
             let sim = task.simulation(&*policy);
-            let Some((j, spread)) = Self::finite_value_and_gradient(&mut rollout, &sim, p, rng, &mut grad)?
+            let mut fixed = common.clone();
+            let draws = fixed.as_mut().unwrap_or(&mut *rng);
+            let Some((j, spread)) = Self::finite_value_and_gradient(&mut rollout, &sim, p, draws, &mut grad)?
             else {
                 // NaN after every retry: re-initialise and start the schedule over (the
                 // reference keeps E2 and the previous cost).

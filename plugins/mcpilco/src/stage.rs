@@ -109,12 +109,13 @@ impl Stage for McPilcoTrials {
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
         let particle_steps = ctx.steps + (self.particle_margin / ctx.spec.dt).round() as usize;
+        let x0_std = ctx.rollout.x0_var.stds(x_mean.len())?;
         let task = Task {
             model: &*model,
             cost: self.cost.as_ref(),
             spec: ctx.spec,
             x0_mean: &x_mean,
-            x0_var: ctx.rollout.x0_var,
+            x0_std: &x0_std,
             steps: particle_steps,
         };
         let report =
@@ -124,7 +125,7 @@ impl Stage for McPilcoTrials {
 
         let start = Instant::now();
         let nu = ctx.spec.input_dim();
-        let x0 = sample_x0(&x_mean, ctx.rollout.x0_var, ctx.rng)?;
+        let x0 = sample_x0(&x_mean, &ctx.rollout.x0_var, ctx.rng)?;
         let applied = policy.clone();
         let rollout = closed_loop(
             ctx.plant,
