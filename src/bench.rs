@@ -246,110 +246,270 @@ fn gp_case(
 pub struct StepBenchRow {
     /// Training points offered to each GP.
     pub n: usize,
+    /// Degree of the GP kernels' polynomial part (0: SE only); `None` for a config's model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polynomial_degree: Option<usize>,
     /// Points kept per GP (fewer with subset of data).
     pub kept: Vec<usize>,
-    /// Subset of data on or off.
+    /// Subset of data on or off (a config's model: whether its `[model]` has `sod`).
     pub sod: bool,
     /// Threads (particle blocks in parallel).
     pub threads: usize,
     /// Median seconds of one optimisation step (forward + backward + Adam).
     pub step_s: f64,
-    /// Median seconds of the dominant products alone over the rollout (both GPs, T − 1 steps).
+    /// Median seconds of the dominant products alone over the rollout (every GP's
+    /// `K*Γ⁻¹`, particles × kept points times kept × kept, T − 1 steps).
     pub gemm_s: f64,
 }
 
+/// What one timed MC-PILCO step works on: a fitted model, a policy, a cost, the
+/// particles, the simulated steps and the initial-state distribution.
+struct StepCase<'a> {
+    model: &'a dyn ebpilco_api::DynamicsModel,
+    policy: &'a dyn ebpilco_api::Policy,
+    cost: &'a dyn ebpilco_api::Cost,
+    particles: usize,
+    steps: usize,
+    dropout: f64,
+    x0_mean: &'a [f64],
+    x0_std: &'a [f64],
+}
+
+/// Times one step of `case` per thread count in `threads`, and the products alone,
+/// pushing one row per thread count (labelled `n`, `degree`, `kept`, `sod`).
+fn time_step_case(
+    case: &StepCase<'_>,
+    label: (usize, Option<usize>, &[usize], bool),
+    threads: &[usize],
+    repeats: usize,
+    rows: &mut Vec<StepBenchRow>,
+) -> Result<(), Error> {
+    let (n, degree, kept, sod) = label;
+    for &t in threads {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .map_err(|e| Error::invalid("--threads", e.to_string()))?;
+        let mut step =
+            ebpilco_mcpilco::ParallelStep::new(case.model, case.policy, case.particles, case.steps, t)?;
+        let mut theta = case.policy.parameters();
+        let mut adam = ebpilco_api::optim::Adam::new(theta.len(), 0.01);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut grad = vec![0.0; theta.len()];
+        let sim = ebpilco_api::particles::Simulation {
+            model: case.model,
+            policy: case.policy,
+            cost: Some(case.cost),
+            x0_mean: case.x0_mean,
+            x0_std: case.x0_std,
+        };
+        let mut failed = None;
+        let timing = time_repeats(repeats, || {
+            if let Err(e) = pool.install(|| step.value_and_gradient(&sim, case.dropout, &mut rng, &mut grad))
+            {
+                failed.get_or_insert(e);
+            }
+            adam.step(&mut theta, &grad);
+        });
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        let gemm = time_repeats(repeats.min(5), || {
+            for &k in kept {
+                let g = faer::Mat::<f64>::from_fn(k, k, |i, j| 1.0 / (1.0 + (i as f64 - j as f64).abs()));
+                let a = faer::Mat::<f64>::from_fn(case.particles, k, |i, j| ((i + j) % 7) as f64);
+                let mut c = faer::Mat::<f64>::zeros(case.particles, k);
+                for _ in 1..case.steps {
+                    ebpilco_gp::linalg::matmul(c.as_mut(), a.as_ref(), g.as_ref());
+                }
+            }
+        });
+        let row = StepBenchRow {
+            n,
+            polynomial_degree: degree,
+            kept: kept.to_vec(),
+            sod,
+            threads: t,
+            step_s: timing.median_s,
+            gemm_s: gemm.median_s,
+        };
+        println!(
+            "{:>5} {:>2} {:>5} {:>12} {:>8} {:>10.4} {:>14.4} {:>7.2}",
+            n,
+            degree.map_or("-".to_string(), |d| d.to_string()),
+            if sod { "yes" } else { "no" },
+            format!("{kept:?}"),
+            t,
+            row.step_s,
+            row.gemm_s,
+            row.step_s / row.gemm_s
+        );
+        rows.push(row);
+    }
+    Ok(())
+}
+
+/// The table's header line of `ebpilco bench step`.
+fn print_step_header() {
+    println!(
+        "{:>5} {:>2} {:>5} {:>12} {:>8} {:>10} {:>14} {:>7}",
+        "N", "P", "SoD", "kept", "threads", "step s", "K*Γ⁻¹ alone s", "ratio"
+    );
+}
+
 /// Runs `ebpilco bench step`: one MC-PILCO optimisation step (400 particles, 60 steps,
-/// both GPs of the cart-pole speed-integration model, RBF policy with 200 basis
-/// functions) per case.
+/// both GPs of the cart-pole speed-integration model with an SE kernel plus a
+/// polynomial part of each degree in `degrees`, RBF policy with 200 basis functions,
+/// the reference's dropout 0.25) per case.
 pub fn step_report(
     ns: &[usize],
+    degrees: &[usize],
     sod: &[bool],
     threads: &[usize],
     repeats: usize,
 ) -> Result<Vec<StepBenchRow>, Error> {
+    use ebpilco_api::Policy;
     use ebpilco_api::observer::Silent;
-    use ebpilco_api::{DynamicsModel, Policy};
 
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!(
-        "MC-PILCO optimisation step: 400 particles × 60 steps, cart-pole speed-integration GP, RBF policy (200), {cores} cores, {repeats} repeats, medians"
+        "MC-PILCO optimisation step: 400 particles × 60 steps, cart-pole speed-integration GP (SE + polynomial part of degree P), RBF policy (200), {cores} cores, {repeats} repeats, medians"
     );
-    println!(
-        "{:>5} {:>5} {:>12} {:>8} {:>10} {:>14} {:>7}",
-        "N", "SoD", "kept", "threads", "step s", "K*Γ⁻¹ alone s", "ratio"
-    );
-    let cost: Box<dyn ebpilco_api::Cost> =
-        serde_json::from_str(r#"{"type":"SaturatingCost"}"#).expect("registered");
+    print_step_header();
+    // The cart-pole MC-PILCO config's cost (θ and p, lengthscales 3 rad and 1 m).
+    let mut cost: Box<dyn ebpilco_api::Cost> = serde_json::from_str(
+        r#"{"type":"SaturatingCost","entries":[2,0],"target":[3.141592653589793,0.0],"lengthscales":[3.0,1.0],"absolute":[true,false]}"#,
+    )
+    .expect("a registered cost with valid settings");
+    cost.bind(&ebpilco_api::Plant::spec(&ebpilco_plants::CartPoleOde::default()))?;
     let mut rows = Vec::new();
     for &n in ns {
-        for &with_sod in sod {
-            let (spec, data) = synthetic_cartpole(n)?;
-            let config = ebpilco_gp::GpConfig {
-                sod: with_sod.then(ebpilco_gp::Sod::default),
-                ..Default::default()
-            };
-            let mut model = ebpilco_gp::SpeedIntegrationGp::new(config)?;
-            let report = model.fit(&spec, &data, &mut Silent)?;
-            let kept: Vec<usize> = report.outputs.iter().map(|o| o.points_kept).collect();
-            let mut policy = ebpilco_policies::RbfPolicy::default();
-            policy.initialize(&spec, &mut ChaCha8Rng::seed_from_u64(1))?;
-            for &t in threads {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| Error::invalid("--threads", e.to_string()))?;
-                let step = ebpilco_mcpilco::ParallelStep::new(&model, &policy, 400, 60, t)?;
-                let mut step = step;
-                let mut theta = policy.parameters();
-                let mut adam = ebpilco_api::optim::Adam::new(theta.len(), 0.01);
-                let mut rng = ChaCha8Rng::seed_from_u64(3);
-                let mut grad = vec![0.0; theta.len()];
-                let timing = time_repeats(repeats, || {
-                    pool.install(|| {
-                        let sim = ebpilco_api::particles::Simulation {
-                            model: &model,
-                            policy: &policy,
-                            cost: Some(cost.as_ref()),
-                            x0_mean: &[0.0; 4],
-                            x0_std: &[1e-4f64.sqrt(); 4],
-                        };
-                        step.value_and_gradient(&sim, 0.25, &mut rng, &mut grad)
-                            .expect("step");
-                    });
-                    adam.step(&mut theta, &grad);
-                });
-                let gemm = time_repeats(repeats.min(5), || {
-                    for &k in &kept {
-                        let g =
-                            faer::Mat::<f64>::from_fn(k, k, |i, j| 1.0 / (1.0 + (i as f64 - j as f64).abs()));
-                        let a = faer::Mat::<f64>::from_fn(400, k, |i, j| ((i + j) % 7) as f64);
-                        let mut c = faer::Mat::<f64>::zeros(400, k);
-                        for _ in 0..59 {
-                            ebpilco_gp::linalg::matmul(c.as_mut(), a.as_ref(), g.as_ref());
-                        }
-                    }
-                });
-                let row = StepBenchRow {
-                    n,
-                    kept: kept.clone(),
-                    sod: with_sod,
-                    threads: t,
-                    step_s: timing.median_s,
-                    gemm_s: gemm.median_s,
+        for &degree in degrees {
+            for &with_sod in sod {
+                let (spec, data) = synthetic_cartpole(n)?;
+                let config = ebpilco_gp::GpConfig {
+                    polynomial_degree: degree,
+                    sod: with_sod.then(ebpilco_gp::Sod::default),
+                    ..Default::default()
                 };
-                println!(
-                    "{:>5} {:>5} {:>12} {:>8} {:>10.4} {:>14.4} {:>7.2}",
-                    n,
-                    if with_sod { "yes" } else { "no" },
-                    format!("{:?}", kept),
-                    t,
-                    row.step_s,
-                    row.gemm_s,
-                    row.step_s / row.gemm_s
-                );
-                rows.push(row);
+                config.check()?;
+                let mut model = ebpilco_gp::SpeedIntegrationGp::new(config)?;
+                let report = ebpilco_api::DynamicsModel::fit(&mut model, &spec, &data, &mut Silent)?;
+                let kept: Vec<usize> = report.outputs.iter().map(|o| o.points_kept).collect();
+                let mut policy = ebpilco_policies::RbfPolicy::default();
+                policy.initialize(&spec, &mut ChaCha8Rng::seed_from_u64(1))?;
+                let case = StepCase {
+                    model: &model,
+                    policy: &policy,
+                    cost: cost.as_ref(),
+                    particles: 400,
+                    steps: 60,
+                    dropout: 0.25,
+                    x0_mean: &[0.0; 4],
+                    x0_std: &[1e-4f64.sqrt(); 4],
+                };
+                time_step_case(
+                    &case,
+                    (n, Some(degree), &kept, with_sod),
+                    threads,
+                    repeats,
+                    &mut rows,
+                )?;
             }
         }
+    }
+    for row in &rows {
+        println!("{}", serde_json::to_string(row).expect("plain numbers"));
+    }
+    Ok(rows)
+}
+
+/// Runs `ebpilco bench step CONFIG`: one MC-PILCO optimisation step of the config's
+/// first `McPilcoTrials` stage — its particles, cost, initial dropout and simulated
+/// steps (the horizon plus its `particle_margin`) — with the config's `[model]` fitted
+/// on `n` transitions of random-input rollouts of its plant (inputs uniform in the
+/// bounds, a rollout per horizon, measurement noise and initial spread from
+/// `[rollout]`) and its `[policy]` initialised from the config's seed.
+pub fn step_config_report(
+    cfg: &crate::experiment::ExperimentConfig,
+    source: &str,
+    ns: &[usize],
+    threads: &[usize],
+    repeats: usize,
+) -> Result<Vec<StepBenchRow>, Error> {
+    use ebpilco_api::observer::Silent;
+
+    let stage = cfg
+        .stages
+        .iter()
+        .enumerate()
+        .find_map(|(i, s)| {
+            let v = serde_json::to_value(s).ok()?;
+            (v.get("type")?.as_str()? == "McPilcoTrials").then_some((i, v))
+        })
+        .ok_or_else(|| Error::invalid(source, "has no McPilcoTrials stage whose step to time"))?;
+    let (index, mut table) = stage;
+    if let Some(map) = table.as_object_mut() {
+        map.remove("type");
+    }
+    let mut stage: ebpilco_mcpilco::McPilcoTrials = serde_json::from_value(table)
+        .map_err(|e| Error::invalid(format!("[[stages]] #{}", index + 1), e.to_string()))?;
+    let mut plant = cfg.plant.clone_plant();
+    let spec = plant.spec();
+    ebpilco_api::Stage::bind(&mut stage, &spec)?;
+    let model_table = cfg
+        .model
+        .as_ref()
+        .ok_or_else(|| Error::invalid(source, "has no [model] to fit"))?;
+    let policy_table = cfg
+        .policy
+        .as_ref()
+        .ok_or_else(|| Error::invalid(source, "has no [policy] to optimise"))?;
+    let horizon = (cfg.rollout.horizon / spec.dt).round() as usize;
+    let steps = horizon + (stage.particle_margin / spec.dt).round() as usize;
+    let x0_mean = cfg.rollout.mean(&plant.rest_state());
+    let x0_std = cfg.rollout.x0_var.stds(x0_mean.len())?;
+    let mut policy = policy_table.clone_policy();
+    policy.initialize(&spec, &mut ChaCha8Rng::seed_from_u64(cfg.seed))?;
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let particles = stage.optimizer.particles;
+    println!(
+        "MC-PILCO optimisation step of {source} ([[stages]] #{}): {particles} particles × {steps} steps, its [model] fitted on N random-input transitions, its [policy], {cores} cores, {repeats} repeats, medians",
+        index + 1
+    );
+    print_step_header();
+    let x0_scalar = x0_std.iter().copied().fold(0.0, f64::max);
+    let mut rows = Vec::new();
+    for &n in ns {
+        let mut data = crate::synthetic::random_rollouts(
+            plant.as_mut(),
+            n.div_ceil(horizon.max(1)),
+            horizon.max(1),
+            cfg.rollout.noise_std,
+            x0_scalar,
+            cfg.seed,
+        )?;
+        data.states.truncate(n);
+        data.inputs.truncate(n);
+        data.next_states.truncate(n);
+        let mut model = model_table.clone_model();
+        let report = model.fit(&spec, &data, &mut Silent)?;
+        let kept: Vec<usize> = report.outputs.iter().map(|o| o.points_kept).collect();
+        let sod = serde_json::to_value(model_table)
+            .ok()
+            .and_then(|v| v.get("sod").map(|s| !s.is_null()))
+            .unwrap_or(false);
+        let case = StepCase {
+            model: model.as_ref(),
+            policy: policy.as_ref(),
+            cost: stage.cost.as_ref(),
+            particles,
+            steps,
+            dropout: stage.optimizer.dropout,
+            x0_mean: &x0_mean,
+            x0_std: &x0_std,
+        };
+        time_step_case(&case, (n, None, &kept, sod), threads, repeats, &mut rows)?;
     }
     for row in &rows {
         println!("{}", serde_json::to_string(row).expect("plain numbers"));

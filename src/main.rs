@@ -293,12 +293,24 @@ enum BenchCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// One MC-PILCO optimisation step (forward + backward + Adam) per case.
+    /// One MC-PILCO optimisation step (forward + backward + Adam) per case: of the
+    /// synthetic cart-pole case (400 particles × 60 steps), or of a config's first
+    /// `McPilcoTrials` stage with its `[model]` fitted on N random-input transitions of
+    /// its plant.
     Step {
+        /// Experiment config whose MC-PILCO step to time (default: the synthetic
+        /// cart-pole case, the one compared with the reference).
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        compose: ComposeArgs,
         /// Training-set sizes.
         #[arg(long, value_delimiter = ',', default_values_t = [60usize, 120, 240, 360])]
         n: Vec<usize>,
-        /// Only with subset of data (default: exact and SoD).
+        /// Degrees of the synthetic case's polynomial kernel part, e.g. `0,2` (0 = SE
+        /// kernel only, the default; one row per degree). With CONFIG its `[model]` says.
+        #[arg(long, value_delimiter = ',')]
+        polynomial_degree: Vec<usize>,
+        /// Only with subset of data (default: exact and SoD). With CONFIG its `[model]` says.
         #[arg(long)]
         sod: bool,
         /// Thread counts (default: 1 and 2).
@@ -416,7 +428,10 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Bench(BenchCommand::Step {
+            config,
+            compose,
             n,
+            polynomial_degree,
             sod,
             threads,
             repeats,
@@ -424,8 +439,29 @@ fn run(cli: Cli) -> Result<()> {
             if repeats == 0 || n.contains(&0) || threads.contains(&0) {
                 bail!("--n, --threads and --repeats must be positive");
             }
+            if let Some(config) = config {
+                if sod || !polynomial_degree.is_empty() {
+                    bail!(
+                        "--sod and --polynomial-degree describe the synthetic cart-pole case; with a CONFIG its [model] table says (e.g. --set model.polynomial_degree=2)"
+                    );
+                }
+                let cfg = ExperimentConfig::load_with(&config, &compose.overrides())?;
+                bench::step_config_report(&cfg, &config.display().to_string(), &n, &threads, repeats)?;
+                return Ok(());
+            }
+            if compose.plant.is_some() || !compose.set.is_empty() {
+                bail!("--plant and --set change a CONFIG; give one to time its step");
+            }
+            if let Some(d) = polynomial_degree.iter().find(|&&d| d > 2) {
+                bail!("--polynomial-degree must be 0, 1 or 2, got {d}");
+            }
+            let degrees = if polynomial_degree.is_empty() {
+                vec![0]
+            } else {
+                polynomial_degree
+            };
             let modes: &[bool] = if sod { &[true] } else { &[false, true] };
-            bench::step_report(&n, modes, &threads, repeats)?;
+            bench::step_report(&n, &degrees, modes, &threads, repeats)?;
             Ok(())
         }
         Command::Run {

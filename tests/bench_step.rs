@@ -1,0 +1,99 @@
+//! `ebpilco bench step` as a user runs it: the synthetic cart-pole case (one row per
+//! kernel degree and SoD mode) and a config's own MC-PILCO step, with the errors for
+//! arguments that do not apply. Timings are not asserted: the rows' shapes are.
+
+mod common;
+
+use common::{ebpilco, stderr, stdout};
+
+/// The JSON lines after the table.
+fn rows(out: &str) -> Vec<serde_json::Value> {
+    out.lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn the_synthetic_case_has_a_row_per_degree_and_mode() {
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "step",
+        "--n",
+        "30",
+        "--threads",
+        "1",
+        "--repeats",
+        "1",
+        "--polynomial-degree",
+        "0,2",
+    ]));
+    let rows = rows(&out);
+    let cases: Vec<(u64, bool)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r["polynomial_degree"].as_u64().unwrap(),
+                r["sod"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(cases, [(0, false), (0, true), (2, false), (2, true)], "{out}");
+    for r in &rows {
+        assert_eq!(r["n"], 30);
+        assert_eq!(r["kept"].as_array().unwrap().len(), 2, "two velocity GPs: {r}");
+        assert!(r["step_s"].as_f64().unwrap() > 0.0 && r["gemm_s"].as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(
+        rows[0]["kept"],
+        serde_json::json!([30, 30]),
+        "the exact GP keeps every point"
+    );
+}
+
+#[test]
+fn a_config_times_its_own_mcpilco_stage() {
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "step",
+        "models/pendubot/eb-mc-pilco.toml",
+        "--n",
+        "40",
+        "--threads",
+        "1",
+        "--repeats",
+        "1",
+        "--set",
+        "stages.4.optimizer.particles=8",
+        "--set",
+        "~model.sod",
+    ]));
+    // The horizon (90 steps) plus the stage's 1 s particle margin (20), 8 particles.
+    assert!(out.contains("([[stages]] #4): 8 particles × 110 steps"), "{out}");
+    let rows = rows(&out);
+    assert_eq!(rows.len(), 1, "{out}");
+    assert_eq!(rows[0]["kept"], serde_json::json!([40, 40]), "{out}");
+    assert_eq!(rows[0]["sod"], false);
+    assert!(rows[0].get("polynomial_degree").is_none());
+
+    for (args, message) in [
+        (
+            vec!["models/pendubot/base.toml"],
+            "models/pendubot/base.toml: has no McPilcoTrials stage",
+        ),
+        (
+            vec!["models/pendubot/eb-mc-pilco.toml", "--polynomial-degree", "2"],
+            "with a CONFIG its [model] table says",
+        ),
+        (vec!["--set", "seed=2"], "give one to time its step"),
+        (
+            vec!["--polynomial-degree", "3"],
+            "--polynomial-degree must be 0, 1 or 2, got 3",
+        ),
+    ] {
+        let mut all = vec!["bench", "step", "--n", "30", "--repeats", "1"];
+        all.extend(args.iter().copied());
+        let err = stderr(&ebpilco(&all));
+        assert!(err.contains(message), "{args:?}: {err}");
+    }
+}
