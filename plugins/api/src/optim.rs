@@ -10,6 +10,32 @@
 use crate::observer::{Observer, Progress};
 
 /// A differentiable objective.
+///
+/// Rosenbrock's function, minimised by [`Lbfgs`] with each line search; the kit's
+/// [`check_objective`](crate::testing::check_objective) compares the gradient with
+/// Richardson-extrapolated central differences first:
+///
+/// ```
+/// use ebpilco_api::optim::{Lbfgs, LineSearch, Objective, Stop};
+///
+/// struct Rosenbrock;
+/// impl Objective for Rosenbrock {
+///     fn value_and_gradient(&mut self, x: &[f64], grad: &mut [f64]) -> f64 {
+///         let (a, b) = (1.0 - x[0], x[1] - x[0] * x[0]);
+///         grad[0] = -2.0 * a - 400.0 * x[0] * b;
+///         grad[1] = 200.0 * b;
+///         a * a + 100.0 * b * b
+///     }
+/// }
+///
+/// ebpilco_api::testing::check_objective(&mut Rosenbrock, &[-1.2, 1.0], 1e-6);
+/// for line_search in [LineSearch::Armijo, LineSearch::StrongWolfe] {
+///     let lbfgs = Lbfgs { line_search, max_iterations: 500, ..Lbfgs::default() };
+///     let min = lbfgs.minimize(&mut Rosenbrock, &[-1.2, 1.0], "rosenbrock", &mut ebpilco_api::observer::Silent);
+///     assert!((min.x[0] - 1.0).abs() < 1e-4 && (min.x[1] - 1.0).abs() < 1e-4, "{line_search:?}: {min:?}");
+///     assert!(matches!(min.stop, Stop::Gradient | Stop::Value), "{min:?}");
+/// }
+/// ```
 pub trait Objective {
     /// The value at `x`, with the gradient written to `grad`. A non-finite value
     /// means "not evaluable here" (e.g. a failed factorisation): line searches back off.
