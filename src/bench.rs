@@ -7,6 +7,7 @@ pub use fit::{FitBenchRow, fit_report};
 
 use std::time::Instant;
 
+use ebpilco_api::simd::SimdLevel;
 use ebpilco_api::{Error, Plant, rollout};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -76,6 +77,8 @@ pub struct GpBenchRow {
     pub particles: usize,
     /// Threads.
     pub threads: usize,
+    /// The vector instruction set the hot loops used (`scalar`, `avx2`, `avx512`).
+    pub simd: &'static str,
     /// Median seconds of one batched prediction (both GPs, mean and variance).
     pub predict_s: f64,
     /// Median seconds of prediction plus backward pass.
@@ -92,33 +95,38 @@ pub struct GpBenchRow {
 
 /// Runs `ebpilco bench gp` and prints its table and JSON lines: for every training-set
 /// size in `ns`, one row per polynomial degree in `degrees` (0 = SE kernel only), so
-/// kernels are compared in the same run.
+/// kernels are compared in the same run, and one per level in `simd`.
 pub fn gp_report(
     ns: &[usize],
     degrees: &[usize],
     particles: usize,
     threads: usize,
+    simd: &[SimdLevel],
     repeats: usize,
 ) -> Result<Vec<GpBenchRow>, Error> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .map_err(|e| Error::invalid("--threads", e.to_string()))?;
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!(
         "GP speed-integration model of the cart-pole (2 GPs, SE-ARD + polynomial part of degree P, 6 features), \
-         {particles} particles, {threads} thread(s), {cores} cores, {repeats} repeats, medians"
+         {particles} particles, {threads} thread(s), {repeats} repeats, medians\n{}",
+        hardware_line()
     );
     println!(
-        "{:>5} {:>2} {:>12} {:>16} {:>12} {:>8} {:>8} {:>10}",
-        "N", "P", "predict ms", "pred+back ms", "K*Γ⁻¹ ms", "GFLOP/s", "ratio", "fit s"
+        "{:>5} {:>2} {:>7} {:>12} {:>16} {:>12} {:>8} {:>8} {:>10}",
+        "N", "P", "simd", "predict ms", "pred+back ms", "K*Γ⁻¹ ms", "GFLOP/s", "ratio", "fit s"
     );
     let mut rows = Vec::new();
     for &n in ns {
         for &degree in degrees {
-            rows.push(gp_case(n, degree, particles, threads, repeats, &pool)?);
+            for &level in simd {
+                ebpilco_api::simd::set_max_level(level);
+                rows.push(gp_case(n, degree, particles, threads, repeats, &pool)?);
+            }
         }
     }
+    ebpilco_api::simd::set_max_level(SimdLevel::Avx512);
     for row in &rows {
         println!("{}", serde_json::to_string(row).expect("plain numbers"));
     }
@@ -220,6 +228,7 @@ fn gp_case(
         polynomial_degree: degree,
         particles,
         threads,
+        simd: ebpilco_api::simd::active().name(),
         predict_s: predict.median_s,
         predict_backward_s: predict_backward.median_s,
         gemm_s: gemm.median_s,
@@ -228,9 +237,10 @@ fn gp_case(
         fit_s: fit.median_s,
     };
     println!(
-        "{:>5} {:>2} {:>12.3} {:>16.3} {:>12.3} {:>8.1} {:>8.2} {:>10.3}",
+        "{:>5} {:>2} {:>7} {:>12.3} {:>16.3} {:>12.3} {:>8.1} {:>8.2} {:>10.3}",
         n,
         degree,
+        row.simd,
         row.predict_s * 1e3,
         row.predict_backward_s * 1e3,
         row.gemm_s * 1e3,
@@ -255,6 +265,8 @@ pub struct StepBenchRow {
     pub sod: bool,
     /// Threads (particle blocks in parallel).
     pub threads: usize,
+    /// The vector instruction set the hot loops used (`scalar`, `avx2`, `avx512`).
+    pub simd: &'static str,
     /// Median seconds of one optimisation step (forward + backward + Adam).
     pub step_s: f64,
     /// Median seconds of the dominant products alone over the rollout (every GP's
@@ -280,12 +292,13 @@ struct StepCase<'a> {
 fn time_step_case(
     case: &StepCase<'_>,
     label: (usize, Option<usize>, &[usize], bool),
-    threads: &[usize],
-    repeats: usize,
+    runs: &Runs<'_>,
     rows: &mut Vec<StepBenchRow>,
 ) -> Result<(), Error> {
     let (n, degree, kept, sod) = label;
-    for &t in threads {
+    let repeats = runs.repeats;
+    for (&t, &level) in runs.cases() {
+        ebpilco_api::simd::set_max_level(level);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(t)
             .build()
@@ -330,31 +343,72 @@ fn time_step_case(
             kept: kept.to_vec(),
             sod,
             threads: t,
+            simd: level.name(),
             step_s: timing.median_s,
             gemm_s: gemm.median_s,
         };
         println!(
-            "{:>5} {:>2} {:>5} {:>12} {:>8} {:>10.4} {:>14.4} {:>7.2}",
+            "{:>5} {:>2} {:>5} {:>12} {:>8} {:>7} {:>10.4} {:>14.4} {:>7.2}",
             n,
             degree.map_or("-".to_string(), |d| d.to_string()),
             if sod { "yes" } else { "no" },
             format!("{kept:?}"),
             t,
+            level.name(),
             row.step_s,
             row.gemm_s,
             row.step_s / row.gemm_s
         );
         rows.push(row);
     }
+    ebpilco_api::simd::set_max_level(SimdLevel::Avx512);
     Ok(())
 }
 
 /// The table's header line of `ebpilco bench step`.
 fn print_step_header() {
     println!(
-        "{:>5} {:>2} {:>5} {:>12} {:>8} {:>10} {:>14} {:>7}",
-        "N", "P", "SoD", "kept", "threads", "step s", "K*Γ⁻¹ alone s", "ratio"
+        "{:>5} {:>2} {:>5} {:>12} {:>8} {:>7} {:>10} {:>14} {:>7}",
+        "N", "P", "SoD", "kept", "threads", "simd", "step s", "K*Γ⁻¹ alone s", "ratio"
     );
+}
+
+/// How each case of `bench step` is run: at each thread count, at each vector
+/// instruction set level, `repeats` timed repeats.
+pub struct Runs<'a> {
+    /// Thread counts.
+    pub threads: &'a [usize],
+    /// Levels the hot loops may use (each at most what the CPU supports).
+    pub simd: &'a [SimdLevel],
+    /// Timed repeats per case.
+    pub repeats: usize,
+}
+
+impl Runs<'_> {
+    fn cases(&self) -> impl Iterator<Item = (&usize, &SimdLevel)> {
+        self.threads
+            .iter()
+            .flat_map(|t| self.simd.iter().map(move |l| (t, l)))
+    }
+}
+
+/// The CPU's model name (from `/proc/cpuinfo` on Linux) and the widest vector
+/// instruction set the kernels can use on it: the hardware line of every benchmark.
+pub fn hardware_line() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!(
+        "CPU: {model}, {cores} cores, widest SIMD {}",
+        ebpilco_api::simd::detected()
+    )
 }
 
 /// Runs `ebpilco bench step`: one MC-PILCO optimisation step (400 particles, 60 steps,
@@ -365,15 +419,15 @@ pub fn step_report(
     ns: &[usize],
     degrees: &[usize],
     sod: &[bool],
-    threads: &[usize],
-    repeats: usize,
+    runs: &Runs<'_>,
 ) -> Result<Vec<StepBenchRow>, Error> {
     use ebpilco_api::Policy;
     use ebpilco_api::observer::Silent;
 
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!(
-        "MC-PILCO optimisation step: 400 particles × 60 steps, cart-pole speed-integration GP (SE + polynomial part of degree P), RBF policy (200), {cores} cores, {repeats} repeats, medians"
+        "MC-PILCO optimisation step: 400 particles × 60 steps, cart-pole speed-integration GP (SE + polynomial part of degree P), RBF policy (200), {} repeats, medians\n{}",
+        runs.repeats,
+        hardware_line()
     );
     print_step_header();
     // The cart-pole MC-PILCO config's cost (θ and p, lengthscales 3 rad and 1 m).
@@ -408,13 +462,7 @@ pub fn step_report(
                     x0_mean: &[0.0; 4],
                     x0_std: &[1e-4f64.sqrt(); 4],
                 };
-                time_step_case(
-                    &case,
-                    (n, Some(degree), &kept, with_sod),
-                    threads,
-                    repeats,
-                    &mut rows,
-                )?;
+                time_step_case(&case, (n, Some(degree), &kept, with_sod), runs, &mut rows)?;
             }
         }
     }
@@ -434,8 +482,7 @@ pub fn step_config_report(
     cfg: &crate::experiment::ExperimentConfig,
     source: &str,
     ns: &[usize],
-    threads: &[usize],
-    repeats: usize,
+    runs: &Runs<'_>,
 ) -> Result<Vec<StepBenchRow>, Error> {
     use ebpilco_api::observer::Silent;
 
@@ -471,11 +518,12 @@ pub fn step_config_report(
     let x0_std = cfg.rollout.x0_var.stds(x0_mean.len())?;
     let mut policy = policy_table.clone_policy();
     policy.initialize(&spec, &mut ChaCha8Rng::seed_from_u64(cfg.seed))?;
-    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let particles = stage.optimizer.particles;
     println!(
-        "MC-PILCO optimisation step of {source} ([[stages]] #{}): {particles} particles × {steps} steps, its [model] fitted on N random-input transitions, its [policy], {cores} cores, {repeats} repeats, medians",
-        index + 1
+        "MC-PILCO optimisation step of {source} ([[stages]] #{}): {particles} particles × {steps} steps, its [model] fitted on N random-input transitions, its [policy], {} repeats, medians\n{}",
+        index + 1,
+        runs.repeats,
+        hardware_line()
     );
     print_step_header();
     let x0_scalar = x0_std.iter().copied().fold(0.0, f64::max);
@@ -509,7 +557,7 @@ pub fn step_config_report(
             x0_mean: &x0_mean,
             x0_std: &x0_std,
         };
-        time_step_case(&case, (n, None, &kept, sod), threads, repeats, &mut rows)?;
+        time_step_case(&case, (n, None, &kept, sod), runs, &mut rows)?;
     }
     for row in &rows {
         println!("{}", serde_json::to_string(row).expect("plain numbers"));

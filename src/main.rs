@@ -316,6 +316,8 @@ enum BenchCommand {
         /// Thread counts (default: 1 and 2).
         #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2])]
         threads: Vec<usize>,
+        #[command(flatten)]
+        simd: SimdArg,
         /// Timed repeats per case.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
@@ -349,10 +351,46 @@ enum BenchCommand {
         /// Threads (particle blocks predicted in parallel).
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        #[command(flatten)]
+        simd: SimdArg,
         /// Timed repeats per case.
         #[arg(long, default_value_t = 21)]
         repeats: usize,
     },
+}
+
+/// `--simd` of the benchmarks that time the hot loops.
+#[derive(Debug, clap::Args)]
+struct SimdArg {
+    /// Vector instruction sets to time the hot loops with, side by side: `scalar`,
+    /// `avx2`, `avx512` (comma list; one row each). Default: the widest this CPU has.
+    #[arg(long, value_delimiter = ',', value_parser = parse_simd_level)]
+    simd: Vec<ebpilco_api::simd::SimdLevel>,
+}
+
+impl SimdArg {
+    /// The levels asked for, or the widest this CPU has.
+    fn levels(&self) -> Vec<ebpilco_api::simd::SimdLevel> {
+        if self.simd.is_empty() {
+            vec![ebpilco_api::simd::detected()]
+        } else {
+            self.simd.clone()
+        }
+    }
+}
+
+/// A `--simd` level this CPU can run.
+fn parse_simd_level(s: &str) -> std::result::Result<ebpilco_api::simd::SimdLevel, String> {
+    use ebpilco_api::simd::{self, SimdLevel};
+    let level =
+        SimdLevel::from_name(s).ok_or_else(|| format!("expected scalar, avx2 or avx512, got `{s}`"))?;
+    if level > simd::detected() {
+        return Err(format!(
+            "this CPU supports at most {}, not {level}",
+            simd::detected()
+        ));
+    }
+    Ok(level)
 }
 
 /// Restores the default SIGPIPE action, so `ebpilco ... | head` ends quietly like
@@ -402,6 +440,7 @@ fn run(cli: Cli) -> Result<()> {
             polynomial_degree,
             particles,
             threads,
+            simd,
             repeats,
         }) => {
             if particles == 0 || threads == 0 || repeats == 0 || n.contains(&0) {
@@ -410,7 +449,14 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(d) = polynomial_degree.iter().find(|&&d| d > 2) {
                 bail!("--polynomial-degree must be 0, 1 or 2, got {d}");
             }
-            bench::gp_report(&n, &polynomial_degree, particles, threads, repeats)?;
+            bench::gp_report(
+                &n,
+                &polynomial_degree,
+                particles,
+                threads,
+                &simd.levels(),
+                repeats,
+            )?;
             Ok(())
         }
         Command::Bench(BenchCommand::Fit {
@@ -434,11 +480,18 @@ fn run(cli: Cli) -> Result<()> {
             polynomial_degree,
             sod,
             threads,
+            simd,
             repeats,
         }) => {
             if repeats == 0 || n.contains(&0) || threads.contains(&0) {
                 bail!("--n, --threads and --repeats must be positive");
             }
+            let levels = simd.levels();
+            let runs = bench::Runs {
+                threads: &threads,
+                simd: &levels,
+                repeats,
+            };
             if let Some(config) = config {
                 if sod || !polynomial_degree.is_empty() {
                     bail!(
@@ -446,7 +499,7 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
                 let cfg = ExperimentConfig::load_with(&config, &compose.overrides())?;
-                bench::step_config_report(&cfg, &config.display().to_string(), &n, &threads, repeats)?;
+                bench::step_config_report(&cfg, &config.display().to_string(), &n, &runs)?;
                 return Ok(());
             }
             if compose.plant.is_some() || !compose.set.is_empty() {
@@ -461,7 +514,7 @@ fn run(cli: Cli) -> Result<()> {
                 polynomial_degree
             };
             let modes: &[bool] = if sod { &[true] } else { &[false, true] };
-            bench::step_report(&n, &degrees, modes, &threads, repeats)?;
+            bench::step_report(&n, &degrees, modes, &runs)?;
             Ok(())
         }
         Command::Run {

@@ -97,3 +97,50 @@ fn a_config_times_its_own_mcpilco_stage() {
         assert!(err.contains(message), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn simd_levels_are_timed_side_by_side_and_checked_against_the_cpu() {
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "step",
+        "--n",
+        "20",
+        "--threads",
+        "1",
+        "--repeats",
+        "1",
+        "--sod",
+        "--simd",
+        "scalar,scalar",
+    ]));
+    assert!(
+        out.contains("CPU: ") && out.contains("widest SIMD"),
+        "the hardware line: {out}"
+    );
+    let levels: Vec<String> = rows(&out)
+        .iter()
+        .map(|r| r["simd"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(levels, ["scalar", "scalar"], "{out}");
+    let gp = stdout(&ebpilco(&[
+        "bench",
+        "gp",
+        "--n",
+        "20",
+        "--repeats",
+        "1",
+        "--simd",
+        "scalar",
+    ]));
+    assert_eq!(rows(&gp)[0]["simd"], "scalar", "{gp}");
+
+    let err = stderr(&ebpilco(&["bench", "step", "--n", "20", "--simd", "avx9"]));
+    assert!(
+        err.contains("expected scalar, avx2 or avx512, got `avx9`"),
+        "{err}"
+    );
+    if ebpilco_api::simd::detected() < ebpilco_api::simd::SimdLevel::Avx512 {
+        let err = stderr(&ebpilco(&["bench", "gp", "--n", "20", "--simd", "avx512"]));
+        assert!(err.contains("this CPU supports at most"), "{err}");
+    }
+}

@@ -39,6 +39,7 @@ pub mod plant;
 pub mod policy;
 pub mod registry;
 pub mod rollout;
+pub mod simd;
 pub mod spec;
 pub mod squash;
 pub mod stage;

@@ -16,38 +16,16 @@ use crate::kernel::SeArd;
 use crate::linalg;
 use ebpilco_api::fastexp::exp_nonpositive;
 
-/// Whether the AVX2+FMA versions of the hot loops can run on this CPU.
-#[inline]
-fn wide_simd() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+// The hot loops over particles, compiled for each vector width (ebpilco_api::simd).
+ebpilco_api::simd_kernel! {
+    fn predict_kernel(p: &Posterior, feat: &[f64], m: usize, s: &mut Scratch) {
+        p.predict_impl(feat, m, s)
     }
 }
-
-// The hot loops compiled a second time with AVX2+FMA, chosen at run time so the
-// binary stays portable; the loops over particles then vectorise four lanes wide.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn predict_wide(p: &Posterior, feat: &[f64], m: usize, s: &mut Scratch) {
-    p.predict_impl(feat, m, s)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn backward_wide(
-    p: &Posterior,
-    g_mean: &[f64],
-    g_var: &[f64],
-    m: usize,
-    s: &mut Scratch,
-    d_feat: &mut [f64],
-) {
-    p.backward_impl(g_mean, g_var, m, s, d_feat)
+ebpilco_api::simd_kernel! {
+    fn backward_kernel(p: &Posterior, g_mean: &[f64], g_var: &[f64], m: usize, s: &mut Scratch, d_feat: &mut [f64]) {
+        p.backward_impl(g_mean, g_var, m, s, d_feat)
+    }
 }
 
 /// One output's GP posterior.
@@ -258,12 +236,7 @@ impl Posterior {
     /// Latent mean and variance at the `m` query features `feat` (`D × cap`); results
     /// in `s.mean[..m]` and via [`Self::variance`].
     pub fn predict(&self, feat: &[f64], m: usize, s: &mut Scratch) {
-        #[cfg(target_arch = "x86_64")]
-        if wide_simd() {
-            // SAFETY: the CPU has the features `predict_wide` is compiled for.
-            return unsafe { predict_wide(self, feat, m, s) };
-        }
-        self.predict_impl(feat, m, s)
+        predict_kernel(self, feat, m, s)
     }
 
     #[inline(always)]
@@ -332,12 +305,7 @@ impl Posterior {
     /// Reverse mode of [`Self::predict`]: given `∂L/∂mean` and `∂L/∂var` per particle,
     /// adds `∂L/∂features` into `d_feat` (`D × cap`).
     pub fn backward(&self, g_mean: &[f64], g_var: &[f64], m: usize, s: &mut Scratch, d_feat: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if wide_simd() {
-            // SAFETY: the CPU has the features `backward_wide` is compiled for.
-            return unsafe { backward_wide(self, g_mean, g_var, m, s, d_feat) };
-        }
-        self.backward_impl(g_mean, g_var, m, s, d_feat)
+        backward_kernel(self, g_mean, g_var, m, s, d_feat)
     }
 
     #[inline(always)]

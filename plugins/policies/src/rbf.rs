@@ -130,33 +130,18 @@ struct RbfTape {
     work: Vec<f64>,
 }
 
-/// Runs [`forward_batch`], compiled for AVX2+FMA when the CPU has them (checked at
-/// run time, so the binary stays portable).
-fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn wide(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
-            forward_batch(p, basis, t)
-        }
-        // SAFETY: the CPU has the features `wide` is compiled for.
-        return unsafe { wide(p, basis, t) };
+ebpilco_api::simd_kernel! {
+    /// Runs [`forward_batch`] compiled for the CPU's widest vectors (`ebpilco_api::simd`).
+    fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
+        forward_batch(p, basis, t)
     }
-    forward_batch(p, basis, t)
 }
 
-/// Runs [`backward_batch`], compiled for AVX2+FMA when the CPU has them.
-fn run_backward(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn wide(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
-            backward_batch(p, basis, t, d_theta)
-        }
-        // SAFETY: the CPU has the features `wide` is compiled for.
-        return unsafe { wide(p, basis, t, d_theta) };
+ebpilco_api::simd_kernel! {
+    /// Runs [`backward_batch`] compiled for the CPU's widest vectors.
+    fn run_backward(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
+        backward_batch(p, basis, t, d_theta)
     }
-    backward_batch(p, basis, t, d_theta)
 }
 
 /// Features, activations and pre-squash sums of the `t.m` particles in `t.x`.
