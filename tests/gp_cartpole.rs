@@ -60,7 +60,7 @@ fn median(v: &[f64]) -> f64 {
 /// independent train/test seed pairs. Measured here (SE kernel, λ = 1 as the
 /// reference): p_dot RMSE median ≈ 0.03, theta_dot median ≈ 0.11, range 0.06–0.66 —
 /// 60 random-exploration points in 6-D leave much of a fresh rollout's states far
-/// from the data, so the 0.05 bound holds for p_dot but not for theta_dot.
+/// from the data, so an RMSE bound of 0.05 holds for p_dot but not for theta_dot.
 #[test]
 fn speed_integration_gp_predicts_a_fresh_rollout() {
     let mut per_seed = Vec::new();
@@ -120,9 +120,9 @@ fn subset_of_data_keeps_fewer_points_at_nearly_the_same_accuracy() {
 /// | median | 0.0325 |      0.0284 |       0.1069 |            0.0801 |
 ///
 /// The polynomial part lowers theta_dot's RMSE on every seed (median 0.107 → 0.080)
-/// and p_dot's median (0.033 → 0.028). The target, RMSE < 0.05 on each
-/// velocity, is met for p_dot (median; 8 of 10 seeds below 0.05) but **not for
-/// theta_dot: median 0.080, only 2 of 10 seeds (4 and 8) below 0.05**. The error
+/// and p_dot's median (0.033 → 0.028). RMSE < 0.05 on each velocity is met for p_dot
+/// (median; 8 of 10 seeds below 0.05) but **not for theta_dot: median 0.080, only 2
+/// of 10 seeds (4 and 8) below 0.05**. The error
 /// concentrates where the fresh rollout leaves the training range of θ (seeds 2, 5,
 /// 6) or at large |θ̇|: θ̈ contains `θ̇² sin θ cos θ` (degree 4 in the features) and the
 /// factor `1/(4(m1+m2) − 3 m2 cos²θ)`, neither of which P(2) represents, and 60
