@@ -529,17 +529,14 @@ pub fn step_config_report(
     let x0_scalar = x0_std.iter().copied().fold(0.0, f64::max);
     let mut rows = Vec::new();
     for &n in ns {
-        let mut data = crate::synthetic::random_rollouts(
+        let data = crate::synthetic::random_transitions(
             plant.as_mut(),
-            n.div_ceil(horizon.max(1)),
-            horizon.max(1),
+            n,
+            horizon,
             cfg.rollout.noise_std,
             x0_scalar,
             cfg.seed,
         )?;
-        data.states.truncate(n);
-        data.inputs.truncate(n);
-        data.next_states.truncate(n);
         let mut model = model_table.clone_model();
         let report = model.fit(&spec, &data, &mut Silent)?;
         let kept: Vec<usize> = report.outputs.iter().map(|o| o.points_kept).collect();
@@ -569,9 +566,6 @@ pub fn step_config_report(
 /// seed 1): the synthetic data every GP benchmark fits on, with the plant's spec.
 fn synthetic_cartpole(n: usize) -> ebpilco_api::Result<(ebpilco_api::SystemSpec, ebpilco_api::Transitions)> {
     let mut plant = ebpilco_plants::CartPoleOde::default();
-    let mut data = crate::synthetic::random_rollouts(&mut plant, n.div_ceil(60), 60, 0.01, 0.01, 1)?;
-    data.states.truncate(n);
-    data.inputs.truncate(n);
-    data.next_states.truncate(n);
+    let data = crate::synthetic::random_transitions(&mut plant, n, 60, 0.01, 0.01, 1)?;
     Ok((ebpilco_api::Plant::spec(&plant), data))
 }

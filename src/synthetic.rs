@@ -50,3 +50,21 @@ pub fn random_rollouts(
     }
     Ok(data)
 }
+
+/// The first `n` transitions of as many [`random_rollouts`] of `steps` each as `n`
+/// needs (the benchmarks' training sets of a given size).
+pub fn random_transitions(
+    plant: &mut dyn Plant,
+    n: usize,
+    steps: usize,
+    noise_std: f64,
+    x0_std: f64,
+    seed: u64,
+) -> Result<Transitions, Error> {
+    let steps = steps.max(1);
+    let mut data = random_rollouts(plant, n.div_ceil(steps), steps, noise_std, x0_std, seed)?;
+    data.states.truncate(n);
+    data.inputs.truncate(n);
+    data.next_states.truncate(n);
+    Ok(data)
+}
