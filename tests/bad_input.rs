@@ -77,6 +77,14 @@ fn check_names_the_one_broken_key() {
             "stages.3.bayesian.logdet_weight=-1.0",
             "bayesian.logdet_weight: must be a finite number > 0, got -1",
         ),
+        (
+            "stages.3.relabel={copies=0,var=0.01}",
+            "PretrainPolicy.relabel.copies: must be at least 1",
+        ),
+        (
+            "stages.3.relabel={copies=2,var=[0.01,-0.1,0.01,0.1]}",
+            "PretrainPolicy.relabel.var: a variance must be a finite number ≥ 0, got -0.1",
+        ),
         // Settings that only the plant's spec can check, refused on load rather
         // than at the first fit, plan or policy initialisation of a run.
         ("policy.basis=0", "[policy]: basis: must be at least 1"),

@@ -7,10 +7,11 @@ use std::path::Path;
 
 use ebpilco::ExperimentConfig;
 use ebpilco::api::observer::Silent;
+use ebpilco::api::rollout::InitialVariance;
 use ebpilco::api::{BayesianPretrain, Plan, Policy, PretrainMethod, Transitions};
 use ebpilco::policies::{RbfPolicy, TimeVaryingLinear};
 use ebpilco::prediction::{ParticleStart, Perturbations};
-use ebpilco::stages::simulate_on_model;
+use ebpilco::stages::{Relabel, simulate_on_model};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -182,4 +183,75 @@ fn input_noise_perturbs_the_states_but_not_the_recorded_controller_inputs() {
     // 1 N of noise for 3 s moves the states well away from the nominal path.
     assert!(max_state_gap > 0.05, "states moved at most {max_state_gap}");
     assert!(simulate(-1.0).is_err());
+}
+
+#[test]
+fn relabelled_neighbours_carry_the_controllers_feedback_at_their_own_time() {
+    let (cfg, plan) = true_model_plan();
+    let spec = cfg.plant.spec();
+    let controller = TimeVaryingLinear::from_plan(&plan, &spec.input_bounds, true).unwrap();
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let model = cfg.model.as_deref().unwrap();
+    let demos = simulate_on_model(
+        model,
+        &controller,
+        ParticleStart {
+            particles: 3,
+            x0_mean: &x0,
+            x0_std: &[1e-2; 4],
+        },
+        STEPS,
+        Perturbations::PARTICLES,
+        &mut ChaCha8Rng::seed_from_u64(5),
+    )
+    .unwrap();
+    let std = [0.1, 0.5, 0.05, 0.5];
+    let relabel = Relabel {
+        copies: 2,
+        var: InitialVariance::PerState(std.iter().map(|s| s * s).collect()),
+    };
+    let out = relabel
+        .apply(&demos, 3, &controller, &mut ChaCha8Rng::seed_from_u64(6))
+        .unwrap();
+    let nx = spec.state_dim();
+    assert_eq!(out.len(), 3 * demos.len());
+    let (mut u, mut sum_sq) = ([0.0], [0.0; 4]);
+    for i in 0..demos.len() {
+        // Each visited point stays, in order, followed by its two neighbours.
+        let row = 3 * i;
+        assert_eq!(
+            out.states[row * nx..(row + 1) * nx],
+            demos.states[i * nx..(i + 1) * nx]
+        );
+        assert_eq!(out.inputs[row], demos.inputs[i]);
+        for c in 1..=2 {
+            let x = &out.states[(row + c) * nx..(row + c + 1) * nx];
+            // Labelled by the controller at the visited point's time step (3 per step).
+            controller.act(x, i / 3, &mut u).unwrap();
+            assert!((out.inputs[row + c] - u[0]).abs() < 1e-12, "row {}", row + c);
+            for j in 0..nx {
+                sum_sq[j] += (x[j] - demos.states[i * nx + j]).powi(2);
+            }
+        }
+    }
+    // The displacements' std per entry within 10 % of the asked one (360 draws each:
+    // the sample std's relative std is about 4 %).
+    for j in 0..nx {
+        let got = (sum_sq[j] / (2 * demos.len()) as f64).sqrt();
+        assert!(
+            (got / std[j] - 1.0).abs() < 0.1,
+            "entry {j}: std {got} for {}",
+            std[j]
+        );
+    }
+    // A variance count other than the state's is an error naming the key.
+    let wrong = Relabel {
+        copies: 1,
+        var: InitialVariance::PerState(vec![0.1; 3]),
+    };
+    let err = wrong
+        .apply(&demos, 3, &controller, &mut ChaCha8Rng::seed_from_u64(6))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("PretrainPolicy.relabel.var"), "{err}");
 }

@@ -6,5 +6,5 @@ mod pretrain;
 mod random;
 
 pub use ilqr_exploration::{ExplorationState, IlqrExploration, IlqrTrialMetrics};
-pub use pretrain::{PretrainChoice, PretrainMetrics, PretrainPolicy, simulate_on_model};
+pub use pretrain::{PretrainChoice, PretrainMetrics, PretrainPolicy, Relabel, simulate_on_model};
 pub use random::RandomExploration;

@@ -2,12 +2,14 @@
 
 use std::time::Instant;
 
+use ebpilco_api::rollout::InitialVariance;
 use ebpilco_api::{
     BayesianPretrain, Demonstrations, Details, DynamicsModel, Error, Policy, Preparation, PretrainMethod,
     Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 
 use crate::prediction::{ParticleStart, Perturbations, simulate_particles};
 use serde::{Deserialize, Serialize};
@@ -55,6 +57,57 @@ pub struct PretrainPolicy {
     pub replan: bool,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
+    /// Relabelled neighbours of the demonstrations (off by default, the paper: the
+    /// visited states only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub relabel: Option<Relabel>,
+}
+
+/// DAgger-style relabelling with the iLQR feedback law as the expert: every visited
+/// state is also shown `copies` times displaced by `N(0, var)` per entry, each labelled
+/// with the controller's input at the displaced state and time. The visited states
+/// alone form a thin tube (ten trajectories from a tiny initial spread), on which a
+/// policy can match the controller's inputs without its feedback gains; the
+/// neighbours teach the policy how the controller corrects a deviation, which is
+/// what holds a balance against measurement noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Relabel {
+    /// Displaced copies per visited state.
+    pub copies: usize,
+    /// Variance of the displacement, in the state's units squared: one number for
+    /// every entry or one per state in the plant's state order.
+    pub var: InitialVariance,
+}
+
+impl Relabel {
+    /// `demos` with `copies` displaced, relabelled neighbours after each point; the
+    /// points must be in time order, `per_step` consecutive points per time step.
+    pub fn apply(
+        &self,
+        demos: &Demonstrations,
+        per_step: usize,
+        controller: &dyn Policy,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Demonstrations> {
+        let (nx, nu) = (demos.nx, demos.nu);
+        let std = self.var.stds_of("PretrainPolicy.relabel.var", nx)?;
+        let mut out = Demonstrations::new(nx, nu);
+        let (mut x, mut u) = (vec![0.0; nx], vec![0.0; nu]);
+        for i in 0..demos.len() {
+            let visited = &demos.states[i * nx..(i + 1) * nx];
+            out.push(visited, &demos.inputs[i * nu..(i + 1) * nu]);
+            for _ in 0..self.copies {
+                for j in 0..nx {
+                    let e: f64 = StandardNormal.sample(rng);
+                    x[j] = visited[j] + std[j] * e;
+                }
+                controller.act(&x, i / per_step.max(1), &mut u)?;
+                out.push(&x, &u);
+            }
+        }
+        Ok(out)
+    }
 }
 
 impl Default for PretrainPolicy {
@@ -66,6 +119,7 @@ impl Default for PretrainPolicy {
             input_noise_std: 0.0,
             replan: false,
             bayesian: BayesianPretrain::default(),
+            relabel: None,
         }
     }
 }
@@ -174,6 +228,20 @@ impl Stage for PretrainPolicy {
                 format!("must be a finite number ≥ 0, got {}", self.input_noise_std),
             ));
         }
+        if let Some(relabel) = &self.relabel {
+            if relabel.copies == 0 {
+                return Err(Error::invalid(
+                    "PretrainPolicy.relabel.copies",
+                    "must be at least 1 (leave [relabel] out for the visited states alone)",
+                ));
+            }
+            // The count per state is checked against the plant when the stage runs.
+            let n = match &relabel.var {
+                InitialVariance::Same(_) => 1,
+                InitialVariance::PerState(v) => v.len(),
+            };
+            relabel.var.stds_of("PretrainPolicy.relabel.var", n)?;
+        }
         // Checked whatever the method, so that switching `method` to bayesian later
         // cannot surface a bad key only after the exploration trials.
         self.bayesian.check()
@@ -241,6 +309,10 @@ impl Stage for PretrainPolicy {
             },
             ctx.rng,
         )?;
+        let demos = match &self.relabel {
+            Some(relabel) => relabel.apply(&demos, self.trajectories, &controller, ctx.rng)?,
+            None => demos,
+        };
         let method = match self.method {
             PretrainChoice::Mse => PretrainMethod::Mse,
             _ => PretrainMethod::Bayesian(self.bayesian.clone()),

@@ -116,16 +116,22 @@ impl InitialVariance {
     /// assert!(InitialVariance::Same(-1.0).stds(2).is_err());
     /// ```
     pub fn stds(&self, nx: usize) -> Result<Vec<f64>> {
+        self.stds_of("rollout.x0_var", nx)
+    }
+
+    /// [`InitialVariance::stds`] for a variance read from the config key `key`, which
+    /// an error names.
+    pub fn stds_of(&self, key: &str, nx: usize) -> Result<Vec<f64>> {
         let vars = match self {
             InitialVariance::Same(v) => vec![*v; nx],
             InitialVariance::PerState(v) => {
-                crate::error::check_vector("rollout.x0_var", v, nx)?;
+                crate::error::check_vector(key, v, nx)?;
                 v.clone()
             }
         };
         if let Some(v) = vars.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
             return Err(Error::invalid(
-                "rollout.x0_var",
+                key,
                 format!("a variance must be a finite number ≥ 0, got {v}"),
             ));
         }
