@@ -7,12 +7,14 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use ebpilco_api::Policy;
+use ebpilco_api::{DynamicsModel, Policy};
+use ebpilco_plants::PlantModel;
 use serde::Serialize;
 
 use crate::ExperimentConfig;
+use crate::closed_loop::{ClosedLoop, closed_loop};
 use crate::episodes::Episodes;
-use crate::stats::discover;
+use crate::stats::discover::{self, load_trial_json};
 use crate::stats::percentile::percentile;
 use ebpilco_api::config::Overrides;
 
@@ -37,6 +39,9 @@ pub struct ApplyOptions {
     /// or one per state (see [`crate::episodes::x0_std_per_state`]); none: the
     /// config's `rollout.x0_var`.
     pub x0_std: Option<Vec<f64>>,
+    /// `--linearize-at`: a state (one value per state) at which to linearise the
+    /// policy's closed loop on the plant and on the trial's model ([`crate::closed_loop`]).
+    pub linearize_at: Option<Vec<f64>>,
 }
 
 /// The outcome of `apply`, printed as its JSON line.
@@ -70,6 +75,8 @@ pub struct ApplyReport {
     /// The cost the run recorded for that trial (on its own plant, with whatever
     /// exploration noise the stage added).
     pub recorded_cost: f64,
+    /// With `--linearize-at`: the policy's closed loop there, linearised.
+    pub closed_loop: Option<ClosedLoop>,
 }
 
 /// Replays the policy and returns the report (printing nothing).
@@ -155,6 +162,27 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
     let mut plant = cfg.plant.clone();
     let spec = plant.spec();
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
+    let closed_loop = match &opts.linearize_at {
+        Some(state) => {
+            let model_file = trial_dir.join("model.json");
+            let model: Option<Box<dyn DynamicsModel>> = if model_file.is_file() {
+                Some(load_trial_json(&model_file)?)
+            } else {
+                None
+            };
+            let plant = PlantModel::new(cfg.plant.clone());
+            // A time-varying controller is linearised at its trial's last step, where a
+            // goal is held.
+            Some(closed_loop(
+                policy.as_ref(),
+                steps.saturating_sub(1),
+                state,
+                &plant,
+                model.as_deref(),
+            )?)
+        }
+        None => None,
+    };
     let x_mean = cfg.rollout.mean(&plant.rest_state());
     let seed = opts.seed.unwrap_or(cfg.seed);
     let x0_std = opts
@@ -189,5 +217,6 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
         conditions: cfg.success.labels(),
         worst,
         recorded_cost: recorded.cost,
+        closed_loop,
     })
 }

@@ -13,6 +13,7 @@
 
 pub mod apply;
 pub mod bench;
+pub mod closed_loop;
 pub mod compact;
 pub mod compare;
 pub mod episodes;

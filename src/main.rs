@@ -215,6 +215,12 @@ enum Command {
         /// a comma list with one value per state.
         #[arg(long, value_delimiter = ',', value_name = "STD")]
         x0_std: Option<Vec<f64>>,
+        /// Also linearise the policy's closed loop at this state (a comma list, one
+        /// value per state, e.g. the goal): the eigenvalues of `A + B K` on the plant
+        /// and on the trial's model, if it kept one. A modulus above 1 is a mode that
+        /// grows: a balance that drifts away.
+        #[arg(long, value_delimiter = ',', value_name = "STATE", allow_hyphen_values = true)]
+        linearize_at: Option<Vec<f64>>,
     },
     /// Run the config's trajectory optimiser once from the initial-state mean, on its
     /// model or on the plant itself; optionally run the plan's feedback law on the plant.
@@ -611,6 +617,7 @@ fn run(cli: Cli) -> Result<()> {
             trial,
             set,
             x0_std,
+            linearize_at,
         } => apply_policy(ApplyOptions {
             run_dir,
             plant,
@@ -619,6 +626,7 @@ fn run(cli: Cli) -> Result<()> {
             trial,
             set,
             x0_std,
+            linearize_at,
         }),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
@@ -724,6 +732,31 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
         r.recorded_cost,
         r.trial
     );
+    if let Some(c) = &r.closed_loop {
+        let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
+        println!(
+            "closed loop at [{}]: input [{}], gains [{}]",
+            fmt(&c.state),
+            fmt(&c.input),
+            fmt(&c.gains)
+        );
+        let verdict = |radius: f64| if radius > 1.0 { "grows" } else { "decays" };
+        println!(
+            "  eigenvalue moduli on the plant: [{}] (largest {:.4}: a deviation {})",
+            fmt(&c.plant.moduli),
+            c.plant.radius,
+            verdict(c.plant.radius)
+        );
+        match &c.model {
+            Some(m) => println!(
+                "  eigenvalue moduli on the trial's model: [{}] (largest {:.4}: a deviation {})",
+                fmt(&m.moduli),
+                m.radius,
+                verdict(m.radius)
+            ),
+            None => println!("  (the trial kept no model.json: plant only)"),
+        }
+    }
     println!("{}", serde_json::to_string(&r)?);
     Ok(())
 }

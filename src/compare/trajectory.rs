@@ -11,17 +11,9 @@ use plotters::prelude::*;
 use super::draw::{colour, err, padded, write_png};
 use crate::ExperimentConfig;
 use crate::prediction::{ParticleStart, Particles, predict_particles};
-use crate::stats::discover::RunRecord;
+use crate::stats::discover::{RunRecord, load_trial_json};
 use crate::stats::percentile::percentile;
 use crate::table::Table;
-
-fn load<T: ?Sized>(path: &Path) -> Result<Box<T>>
-where
-    Box<T>: serde::de::DeserializeOwned,
-{
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: cannot deserialise", path.display()))
-}
 
 /// One panel: the plant's values, and the prediction's mean and band.
 struct Panel {
@@ -83,8 +75,8 @@ pub fn plot(run: &RunRecord, m: usize, particles: usize, seed: u64, file: &Path)
     }
     let cfg = ExperimentConfig::load(&run.dir.join("config.toml"))?;
     let spec = cfg.plant.spec();
-    let model: Box<dyn DynamicsModel> = load(&model_file)?;
-    let policy: Box<dyn Policy> = load(&policy_file)?;
+    let model: Box<dyn DynamicsModel> = load_trial_json(&model_file)?;
+    let policy: Box<dyn Policy> = load_trial_json(&policy_file)?;
     let Table { header, rows } = Table::read_with_blanks(&trial.join("trajectory.csv"))?;
     let col = |name: &str| -> Result<Vec<f64>> {
         let j = header

@@ -165,6 +165,16 @@ pub fn method_of(dir: &Path) -> String {
     own
 }
 
+/// A trial's JSON file (`policy.json`, `model.json`) as the boxed plugin it holds; an
+/// error names the file.
+pub fn load_trial_json<T: ?Sized>(path: &Path) -> Result<Box<T>>
+where
+    Box<T>: serde::de::DeserializeOwned,
+{
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: cannot deserialise", path.display()))
+}
+
 /// Reads the run in `dir`.
 pub fn read_run(dir: &Path) -> Result<RunRecord> {
     let file = dir.join("summary.json");

@@ -1,0 +1,75 @@
+//! `apply --linearize-at`: a learned policy's closed loop at the pendubot's upright,
+//! checked against an independent linearisation (the pendubot's Lagrangian equations
+//! for two uniform 0.5 kg × 0.5 m rods, differentiated at upright and discretised
+//! with the exact zero-order hold, the policy's gains by central differences; numpy
+//! and scipy's `expm`), which gives the committed seed-1 final policy the eigenvalue
+//! moduli 1.020975, 0.801351, 0.791675, 0.791675.
+
+mod common;
+
+use common::{ebpilco, stderr, stdout};
+
+const UPRIGHT: &str = "3.141592653589793,0,0,0";
+
+fn report(args: &[&str]) -> serde_json::Value {
+    let out = ebpilco(args);
+    let text = stdout(&out);
+    serde_json::from_str(text.lines().last().unwrap()).unwrap()
+}
+
+#[test]
+fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
+    let r = report(&[
+        "apply",
+        "models/pendubot/results/eb-mc-pilco/seed1",
+        "--episodes",
+        "1",
+        "--linearize-at",
+        UPRIGHT,
+    ]);
+    let c = &r["closed_loop"];
+    let moduli: Vec<f64> = c["plant"]["moduli"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    // The rapier plant against rigid-body equations: within 1e-4 (the simulation's
+    // own error is below 1e-3 rad over 3 s).
+    for (got, want) in moduli.iter().zip([1.020975, 0.801351, 0.791675, 0.791675]) {
+        assert!((got - want).abs() < 1e-4, "plant moduli {moduli:?}");
+    }
+    assert_eq!(c["plant"]["radius"].as_f64().unwrap(), moduli[0]);
+    // The policy's gains, ∂u/∂(θ1, θ̇1, θ2, θ̇2), against central differences in numpy.
+    let gains: Vec<f64> = c["gains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (got, want) in gains.iter().zip([3.8550358, 1.60923413, 7.83743057, 1.06527785]) {
+        assert!((got - want).abs() < 1e-6, "gains {gains:?}");
+    }
+    // The final trial kept its model: the GP's closed loop is reported too, and (the
+    // model being accurate at upright) it also grows.
+    let model_radius = c["model"]["radius"].as_f64().unwrap();
+    assert!((model_radius - 1.05).abs() < 0.01, "model radius {model_radius}");
+}
+
+#[test]
+fn a_state_of_the_wrong_length_is_an_error_naming_the_states() {
+    let out = ebpilco(&[
+        "apply",
+        "models/pendubot/results/eb-mc-pilco/seed1",
+        "--episodes",
+        "1",
+        "--linearize-at",
+        "3.14,0,0",
+    ]);
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("--linearize-at: 3 values for the plant's 4 states"),
+        "{err}"
+    );
+}
