@@ -42,6 +42,9 @@ pub struct ApplyOptions {
     /// `--linearize-at`: a state (one value per state) at which to linearise the
     /// policy's closed loop on the plant and on the trial's model ([`crate::closed_loop`]).
     pub linearize_at: Option<Vec<f64>>,
+    /// The time step at which a time-varying policy is linearised (none: the
+    /// trial's last step).
+    pub linearize_step: Option<usize>,
 }
 
 /// The outcome of `apply`, printed as its JSON line.
@@ -171,11 +174,12 @@ pub fn apply(opts: &ApplyOptions) -> Result<ApplyReport> {
                 None
             };
             let plant = PlantModel::new(cfg.plant.clone());
-            // A time-varying controller is linearised at its trial's last step, where a
-            // goal is held.
+            // By default a time-varying controller is linearised at its trial's last
+            // step, where a goal is held.
+            let step = opts.linearize_step.unwrap_or(steps.saturating_sub(1));
             Some(closed_loop(
                 policy.as_ref(),
-                steps.saturating_sub(1),
+                step,
                 state,
                 &plant,
                 model.as_deref(),

@@ -30,6 +30,8 @@ pub struct Spectrum {
 pub struct ClosedLoop {
     /// The state `x*` linearised at.
     pub state: Vec<f64>,
+    /// The time step the policy was evaluated at.
+    pub step: usize,
     /// The policy's input there, `π(x*)`.
     pub input: Vec<f64>,
     /// The policy's gains `∂π/∂x`, `nu × nx` row-major.
@@ -72,6 +74,7 @@ pub fn closed_loop(
     };
     Ok(ClosedLoop {
         state: state.to_vec(),
+        step: t,
         plant: spectrum(plant)?,
         model: model.map(spectrum).transpose()?,
         input,

@@ -221,6 +221,11 @@ enum Command {
         /// grows: a balance that drifts away.
         #[arg(long, value_delimiter = ',', value_name = "STATE", allow_hyphen_values = true)]
         linearize_at: Option<Vec<f64>>,
+        /// The time step at which `--linearize-at` evaluates a time-varying policy (an
+        /// iLQR trial's controller; default: the trial's last step). A stationary
+        /// policy, such as the RBF network, is the same at every step.
+        #[arg(long, value_name = "T", requires = "linearize_at")]
+        linearize_step: Option<usize>,
     },
     /// Run the config's trajectory optimiser once from the initial-state mean, on its
     /// model or on the plant itself; optionally run the plan's feedback law on the plant.
@@ -618,6 +623,7 @@ fn run(cli: Cli) -> Result<()> {
             set,
             x0_std,
             linearize_at,
+            linearize_step,
         } => apply_policy(ApplyOptions {
             run_dir,
             plant,
@@ -627,6 +633,7 @@ fn run(cli: Cli) -> Result<()> {
             set,
             x0_std,
             linearize_at,
+            linearize_step,
         }),
         Command::Model(ModelCommand::Fit { config, data, out }) => model_fit(&config, &data, &out),
         Command::Model(ModelCommand::Predict { model, inputs, out }) => {
@@ -735,8 +742,9 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
     if let Some(c) = &r.closed_loop {
         let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
         println!(
-            "closed loop at [{}]: input [{}], gains [{}]",
+            "closed loop at [{}] (time step {}): input [{}], gains [{}]",
             fmt(&c.state),
+            c.step,
             fmt(&c.input),
             fmt(&c.gains)
         );

@@ -73,3 +73,40 @@ fn a_state_of_the_wrong_length_is_an_error_naming_the_states() {
         "{err}"
     );
 }
+
+#[test]
+fn a_time_varying_controller_is_linearised_at_the_step_asked_for() {
+    let run = "models/pendubot/results/gp-ilqr/seed1";
+    let text = std::fs::read_to_string(format!("{run}/trial_009/policy.json")).unwrap();
+    let controller: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let upright = [std::f64::consts::PI, 0.0, 0.0, 0.0];
+    for step in [60usize, 89] {
+        let r = report(&[
+            "apply",
+            run,
+            "--episodes",
+            "1",
+            "--linearize-at",
+            UPRIGHT,
+            "--linearize-step",
+            &step.to_string(),
+        ]);
+        let c = &r["closed_loop"];
+        assert_eq!(c["step"].as_u64().unwrap() as usize, step);
+        // u = 3.5 tanh(v / 3.5) with v = v*_t + K_t (x − x*_t): ∂u/∂x = K_t sech²(v / 3.5).
+        let num = |v: &serde_json::Value| v.as_f64().unwrap();
+        let (xs, k) = (&controller["states"][step], &controller["gains"][step]);
+        let mut v = num(&controller["raw_inputs"][step][0]);
+        for j in 0..4 {
+            v += num(&k[j]) * (upright[j] - num(&xs[j]));
+        }
+        let slope = 1.0 - (v / 3.5).tanh().powi(2);
+        for j in 0..4 {
+            let (got, want) = (num(&c["gains"][j]), num(&k[j]) * slope);
+            assert!(
+                (got - want).abs() < 1e-8 * want.abs().max(1.0),
+                "step {step} gain {j}: {got} vs {want}"
+            );
+        }
+    }
+}
