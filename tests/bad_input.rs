@@ -78,6 +78,10 @@ fn check_names_the_one_broken_key() {
             "bayesian.logdet_weight: must be a finite number > 0, got -1",
         ),
         (
+            "stages.3.replan_margin=-0.5",
+            "PretrainPolicy.replan_margin: must be a finite number ≥ 0 (s), got -0.5",
+        ),
+        (
             "stages.3.relabel={copies=0,var=0.01}",
             "PretrainPolicy.relabel.copies: must be at least 1",
         ),

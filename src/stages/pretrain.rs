@@ -55,6 +55,14 @@ pub struct PretrainPolicy {
     /// trial is run for this plan. false (default): the last exploration plan, as
     /// the paper describes.
     pub replan: bool,
+    /// With `replan = true`: seconds the replan looks past the trial's horizon (none,
+    /// default: as long as the last exploration plan, i.e. its `plan_margin`). A
+    /// finite-horizon plan's feedback gains fade over its last second or so (nothing
+    /// is left to balance for), and a policy pretrained on gains that fade within the
+    /// trial learns a balance that drifts; a margin longer than that fade keeps the
+    /// demonstrated gains at their steady values to the trial's end.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replan_margin: Option<f64>,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
     /// Relabelled neighbours of the demonstrations (off by default, the paper: the
@@ -118,6 +126,7 @@ impl Default for PretrainPolicy {
             sample: true,
             input_noise_std: 0.0,
             replan: false,
+            replan_margin: None,
             bayesian: BayesianPretrain::default(),
             relabel: None,
         }
@@ -228,6 +237,20 @@ impl Stage for PretrainPolicy {
                 format!("must be a finite number ≥ 0, got {}", self.input_noise_std),
             ));
         }
+        if let Some(m) = self.replan_margin {
+            if !(m.is_finite() && m >= 0.0) {
+                return Err(Error::invalid(
+                    "PretrainPolicy.replan_margin",
+                    format!("must be a finite number ≥ 0 (s), got {m}"),
+                ));
+            }
+            if !self.replan {
+                return Err(Error::invalid(
+                    "PretrainPolicy.replan_margin",
+                    "needs replan = true (it is the replan's look past the horizon)",
+                ));
+            }
+        }
         if let Some(relabel) = &self.relabel {
             if relabel.copies == 0 {
                 return Err(Error::invalid(
@@ -281,7 +304,11 @@ impl Stage for PretrainPolicy {
             let cost = ctx.cost.ok_or_else(|| {
                 Error::invalid("PretrainPolicy", "replan = true needs [cost] in the config")
             })?;
-            replanned = optimizer.optimize(&*model, cost, &x_mean, plan.steps(), None, ctx.observer)?;
+            let steps = match self.replan_margin {
+                Some(margin) => ctx.steps + (margin / ctx.spec.dt).round() as usize,
+                None => plan.steps(),
+            };
+            replanned = optimizer.optimize(&*model, cost, &x_mean, steps, None, ctx.observer)?;
             ctx.observer.message(&format!(
                 "replanned on the refitted model: cost {:.3} in {} iterations ({})",
                 replanned.cost(),
