@@ -15,8 +15,13 @@ use rand_chacha::ChaCha8Rng;
 
 /// The cart-pole EB config with short trials and a light MC-PILCO stage.
 fn config() -> ExperimentConfig {
+    config_with(&[])
+}
+
+/// [`config`] with more `--set` overrides.
+fn config_with(extra: &[&str]) -> ExperimentConfig {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/eb-mc-pilco.toml");
-    let set = [
+    let base = [
         "rollout.horizon=1.5",
         "stages.2.trials=2",
         "stages.3.trajectories=3",
@@ -28,7 +33,7 @@ fn config() -> ExperimentConfig {
     ];
     let overrides = Overrides {
         plant: None,
-        set: set.iter().map(|s| s.to_string()).collect(),
+        set: base.iter().chain(extra).map(|s| s.to_string()).collect(),
     };
     ExperimentConfig::load_with(&path, &overrides).unwrap()
 }
@@ -108,7 +113,19 @@ fn ilqr_exploration_conforms() {
 
 #[test]
 fn policy_pretraining_conforms() {
-    let cfg = config();
+    pretraining_conforms(config());
+}
+
+#[test]
+fn policy_pretraining_with_a_longer_warm_started_replan_and_relabelling_conforms() {
+    pretraining_conforms(config_with(&[
+        "stages.3.replan_margin=1.0",
+        "stages.3.replan_from_last=true",
+        "stages.3.relabel={copies=1,var=[0.01,0.01,0.01,0.01]}",
+    ]));
+}
+
+fn pretraining_conforms(cfg: ExperimentConfig) {
     let data = random_data(&cfg);
     let spec = cfg.plant.spec();
     let mut model = cfg.model.as_ref().unwrap().clone_model();

@@ -63,6 +63,13 @@ pub struct PretrainPolicy {
     /// demonstrated gains at their steady values to the trial's end.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub replan_margin: Option<f64>,
+    /// With `replan = true`: start the replan from the last exploration plan's raw
+    /// inputs (cut or extended with zeros to the replan's length) instead of from zero
+    /// control. iLQR is a local method: from zero control over a longer horizon it can
+    /// settle on another, worse swing-up than the one the last trial tried; started
+    /// from that one it refines it on the refitted model. False (default): zero control.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub replan_from_last: bool,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
     /// Relabelled neighbours of the demonstrations (off by default, the paper: the
@@ -127,6 +134,7 @@ impl Default for PretrainPolicy {
             input_noise_std: 0.0,
             replan: false,
             replan_margin: None,
+            replan_from_last: false,
             bayesian: BayesianPretrain::default(),
             relabel: None,
         }
@@ -251,6 +259,12 @@ impl Stage for PretrainPolicy {
                 ));
             }
         }
+        if self.replan_from_last && !self.replan {
+            return Err(Error::invalid(
+                "PretrainPolicy.replan_from_last",
+                "needs replan = true (it is where the replan starts)",
+            ));
+        }
         if let Some(relabel) = &self.relabel {
             if relabel.copies == 0 {
                 return Err(Error::invalid(
@@ -308,7 +322,20 @@ impl Stage for PretrainPolicy {
                 Some(margin) => ctx.steps + (margin / ctx.spec.dt).round() as usize,
                 None => plan.steps(),
             };
-            replanned = optimizer.optimize(&*model, cost, &x_mean, steps, None, ctx.observer)?;
+            let start_inputs = self.replan_from_last.then(|| {
+                let nu = ctx.spec.input_dim();
+                let mut v = plan.raw_inputs.clone();
+                v.resize(steps, vec![0.0; nu]);
+                v
+            });
+            replanned = optimizer.optimize(
+                &*model,
+                cost,
+                &x_mean,
+                steps,
+                start_inputs.as_deref(),
+                ctx.observer,
+            )?;
             ctx.observer.message(&format!(
                 "replanned on the refitted model: cost {:.3} in {} iterations ({})",
                 replanned.cost(),
