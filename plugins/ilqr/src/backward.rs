@@ -102,12 +102,27 @@ impl Scratch {
 /// updated with the unregularised `Q_vv`: it is then the exact quadratic model of the
 /// cost-to-go under the policy actually used, whatever `γ` did to it (the paper's
 /// shorter `V_x = Q_x − K ᵀQ_vv k` holds only without regularisation).
-pub(crate) fn backward(exp: &Expansion, gamma: f64, policy: &mut Policy, s: &mut Scratch) -> bool {
+///
+/// With `tail_steps > 0` the terminal `V_xx` first goes through that many steps of the
+/// same recursion on the last step's linearisation and cost curvature (a Riccati
+/// recursion: `V_x` and the recorded policy stay as they are), so the gains near the
+/// plan's end are those of a plan that went on balancing rather than ones that fade
+/// because nothing is left to balance for.
+pub(crate) fn backward(
+    exp: &Expansion,
+    gamma: f64,
+    tail_steps: usize,
+    policy: &mut Policy,
+    s: &mut Scratch,
+) -> bool {
     let (nx, nu) = (s.nx, s.nu);
     let steps = policy.k.len() / nu.max(1);
     s.v_x.copy_from_slice(&exp.terminal_x);
     s.v_xx.copy_from_slice(&exp.terminal_xx);
     symmetrize(&mut s.v_xx, nx);
+    if steps > 0 && tail_steps > 0 && !riccati_tail(exp, gamma, steps - 1, tail_steps, s) {
+        return false;
+    }
     policy.slope = 0.0;
     policy.curvature = 0.0;
     for t in (0..steps).rev() {
@@ -169,6 +184,54 @@ pub(crate) fn backward(exp: &Expansion, gamma: f64, policy: &mut Policy, s: &mut
         add_mul_tn(&s.q_vx, gains, nu, nx, nx, &mut s.v_xx);
         symmetrize(&mut s.v_xx, nx);
         if !(all_finite(k) && all_finite(gains) && all_finite(&s.v_x) && all_finite(&s.v_xx)) {
+            return false;
+        }
+    }
+    true
+}
+
+/// `tail_steps` steps of the `V_xx` recursion of [`backward`] on step `t`'s
+/// linearisation and cost curvature, starting from `s.v_xx`. False if a non-finite
+/// value appeared.
+fn riccati_tail(exp: &Expansion, gamma: f64, t: usize, tail_steps: usize, s: &mut Scratch) -> bool {
+    let (nx, nu) = (s.nx, s.nu);
+    let f_x = &exp.f_x[t * nx * nx..(t + 1) * nx * nx];
+    let f_v = &exp.f_v[t * nx * nu..(t + 1) * nx * nu];
+    let mut gains = vec![0.0; nu * nx];
+    for _ in 0..tail_steps {
+        s.vxx_fx.fill(0.0);
+        add_mul(&s.v_xx, f_x, nx, nx, nx, &mut s.vxx_fx);
+        s.vxx_fv.fill(0.0);
+        add_mul(&s.v_xx, f_v, nx, nx, nu, &mut s.vxx_fv);
+        s.q_xx.copy_from_slice(&exp.c_xx[t * nx * nx..(t + 1) * nx * nx]);
+        add_mul_tn(f_x, &s.vxx_fx, nx, nx, nx, &mut s.q_xx);
+        s.q_vv.copy_from_slice(&exp.c_vv[t * nu * nu..(t + 1) * nu * nu]);
+        add_mul_tn(f_v, &s.vxx_fv, nx, nu, nu, &mut s.q_vv);
+        symmetrize(&mut s.q_vv, nu);
+        s.q_vx.copy_from_slice(&exp.c_vx[t * nu * nx..(t + 1) * nu * nx]);
+        add_mul_tn(f_v, &s.vxx_fx, nx, nu, nx, &mut s.q_vx);
+        if !(all_finite(&s.q_vv) && all_finite(&s.q_vx) && all_finite(&s.q_xx)) {
+            return false;
+        }
+        regularized_inverse(
+            &s.q_vv,
+            nu,
+            gamma,
+            &mut s.eig_a,
+            &mut s.eig_vectors,
+            &mut s.eig_values,
+            &mut s.inverse,
+        );
+        gains.fill(0.0);
+        add_mul(&s.inverse, &s.q_vx, nu, nu, nx, &mut gains);
+        gains.iter_mut().for_each(|v| *v = -*v);
+        s.qkx.copy_from_slice(&s.q_vx);
+        add_mul(&s.q_vv, &gains, nu, nu, nx, &mut s.qkx);
+        s.v_xx.copy_from_slice(&s.q_xx);
+        add_mul_tn(&gains, &s.qkx, nu, nx, nx, &mut s.v_xx);
+        add_mul_tn(&s.q_vx, &gains, nu, nx, nx, &mut s.v_xx);
+        symmetrize(&mut s.v_xx, nx);
+        if !all_finite(&s.v_xx) {
             return false;
         }
     }

@@ -55,6 +55,20 @@ pub struct Ilqr {
     pub gamma_min: f64,
     /// Ceiling of `γ` (default 1e10): raising it beyond stops the optimiser.
     pub gamma_max: f64,
+    /// Steps of a virtual tail after the plan's last step (default 0: none): the
+    /// backward pass starts from the terminal cost's curvature carried through that
+    /// many steps of the Riccati recursion on the last step's linearisation, as if the
+    /// plan went on holding its final state. A finite-horizon plan's feedback gains
+    /// otherwise fade over its last second or so (nothing is left to balance for),
+    /// and a controller or a policy copied from it holds a goal only weakly at the
+    /// end. The nominal trajectory, its length and its cost are unchanged: only the
+    /// quadratic model of the cost-to-go at the end is.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub tail_steps: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 impl Default for Ilqr {
@@ -70,6 +84,7 @@ impl Default for Ilqr {
             gamma_factor: 10.0,
             gamma_min: 1e-6,
             gamma_max: 1e10,
+            tail_steps: 0,
         }
     }
 }

@@ -136,7 +136,7 @@ impl TrajectoryOptimizer for Ilqr {
                 expanded = true;
             }
             let j = nominal.cost;
-            if !backward(&expansion, gamma, &mut policy, &mut scratch) {
+            if !backward(&expansion, gamma, self.tail_steps, &mut policy, &mut scratch) {
                 policy_current = false;
                 observer.progress(&Progress {
                     solver: "ilqr",
@@ -220,7 +220,7 @@ impl TrajectoryOptimizer for Ilqr {
             if !expanded {
                 expansion.update(model, cost, &maps, &r, &nominal)?;
             }
-            while !backward(&expansion, gamma, &mut policy, &mut scratch) {
+            while !backward(&expansion, gamma, self.tail_steps, &mut policy, &mut scratch) {
                 gamma = self.raised(gamma).ok_or_else(|| Error::Numerical {
                     what: "Ilqr: backward pass for the final gains".into(),
                     reason: format!("non-finite values up to gamma_max = {}", self.gamma_max),

@@ -151,3 +151,54 @@ fn starting_from_given_inputs_reaches_the_same_optimum() {
     assert!(max_rel_diff(&plan.inputs, &inputs) < 1e-8);
     assert!(plan.cost_history.len() <= 3, "{:?}", plan.cost_history);
 }
+
+#[test]
+fn a_riccati_tail_gives_the_infinite_horizon_gains_and_keeps_the_optimum() {
+    // x' = a x + b u, cost ½ q x² + ½ r u², terminal ½ q_f x²: the discrete algebraic
+    // Riccati equation has the closed form b²P² + (r − q b² − a² r) P − q r = 0.
+    let (a, b, q, r) = (1.1, 0.1, 1.0, 0.1);
+    let model = LinearModel {
+        a: vec![a],
+        b: vec![b],
+        spec: spec(1, &[Bounds::symmetric(100.0)]),
+    };
+    let cost = QuadraticCost {
+        q: vec![q],
+        r: vec![r],
+        q_final: vec![0.5],
+    };
+    let lin = r - q * b * b - a * a * r;
+    let p = (-lin + (lin * lin + 4.0 * b * b * q * r).sqrt()) / (2.0 * b * b);
+    let k_inf = -b * p * a / (r + b * b * p);
+    let (x0, steps) = ([1.0], 30);
+    let optimum = lqr(&model, &cost, &x0, steps);
+    let silent = &mut ebpilco_api::observer::Silent;
+    let short = plain().optimize(&model, &cost, &x0, steps, None, silent).unwrap();
+    let tailed = Ilqr {
+        tail_steps: 400,
+        max_iterations: 500,
+        tolerance: 1e-14,
+        ..plain()
+    }
+    .optimize(&model, &cost, &x0, steps, None, silent)
+    .unwrap();
+    // Without a tail the last gain is the one-step gain of the terminal cost: far
+    // from K∞; with it every gain is K∞.
+    let last = |plan: &ebpilco_api::Plan| plan.gains[steps - 1][0];
+    assert!(
+        (last(&short) - k_inf).abs() > 0.1,
+        "{} vs K∞ {k_inf}",
+        last(&short)
+    );
+    for (t, g) in tailed.gains.iter().enumerate() {
+        assert!(
+            (g[0] - k_inf).abs() < 1e-9 * k_inf.abs(),
+            "step {t}: {} vs K∞ {k_inf}",
+            g[0]
+        );
+    }
+    // The tail changes only the quadratic model of the cost-to-go: the plan is still
+    // the finite-horizon optimum.
+    assert!(max_rel_diff(&tailed.inputs, &optimum.inputs) < 1e-6);
+    assert!((tailed.cost() - optimum.cost).abs() < 1e-9 * optimum.cost);
+}
