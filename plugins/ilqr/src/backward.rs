@@ -134,55 +134,28 @@ pub(crate) fn backward(
         s.q_v.copy_from_slice(&exp.c_v[t * nu..(t + 1) * nu]);
         add_mul_tn(f_v, &s.v_x, nx, nu, 1, &mut s.q_v);
 
-        s.vxx_fx.fill(0.0);
-        add_mul(&s.v_xx, f_x, nx, nx, nx, &mut s.vxx_fx);
-        s.vxx_fv.fill(0.0);
-        add_mul(&s.v_xx, f_v, nx, nx, nu, &mut s.vxx_fv);
-        s.q_xx.copy_from_slice(&exp.c_xx[t * nx * nx..(t + 1) * nx * nx]);
-        add_mul_tn(f_x, &s.vxx_fx, nx, nx, nx, &mut s.q_xx);
-        s.q_vv.copy_from_slice(&exp.c_vv[t * nu * nu..(t + 1) * nu * nu]);
-        add_mul_tn(f_v, &s.vxx_fv, nx, nu, nu, &mut s.q_vv);
-        symmetrize(&mut s.q_vv, nu);
-        s.q_vx.copy_from_slice(&exp.c_vx[t * nu * nx..(t + 1) * nu * nx]);
-        add_mul_tn(f_v, &s.vxx_fx, nx, nu, nx, &mut s.q_vx);
+        second_order(exp, t, s);
         if !(all_finite(&s.q_vv) && all_finite(&s.q_v) && all_finite(&s.q_vx)) {
             return false;
         }
 
-        regularized_inverse(
-            &s.q_vv,
-            nu,
-            gamma,
-            &mut s.eig_a,
-            &mut s.eig_vectors,
-            &mut s.eig_values,
-            &mut s.inverse,
-        );
-        let k = &mut policy.k[t * nu..(t + 1) * nu];
         let gains = &mut policy.gains[t * nu * nx..(t + 1) * nu * nx];
+        regularized_gains(gamma, s, gains);
+        let k = &mut policy.k[t * nu..(t + 1) * nu];
         k.fill(0.0);
         add_mul(&s.inverse, &s.q_v, nu, nu, 1, k);
         k.iter_mut().for_each(|v| *v = -*v);
-        gains.fill(0.0);
-        add_mul(&s.inverse, &s.q_vx, nu, nu, nx, gains);
-        gains.iter_mut().for_each(|v| *v = -*v);
 
-        // qk = Q_vv k + Q_v and qkx = Q_vv K + Q_vx, so that
-        // V_x = Q_x + Kᵀ qk + Q_vxᵀ k and V_xx = Q_xx + Kᵀ qkx + Q_vxᵀ K.
+        // qk = Q_vv k + Q_v, so that V_x = Q_x + Kᵀ qk + Q_vxᵀ k.
         s.qk.copy_from_slice(&s.q_v);
         add_mul(&s.q_vv, k, nu, nu, 1, &mut s.qk);
-        s.qkx.copy_from_slice(&s.q_vx);
-        add_mul(&s.q_vv, gains, nu, nu, nx, &mut s.qkx);
         policy.slope += dot(k, &s.q_v);
         policy.curvature += 0.5 * (dot(k, &s.qk) - dot(k, &s.q_v));
 
         s.v_x.copy_from_slice(&s.q_x);
         add_mul_tn(gains, &s.qk, nu, nx, 1, &mut s.v_x);
         add_mul_tn(&s.q_vx, k, nu, nx, 1, &mut s.v_x);
-        s.v_xx.copy_from_slice(&s.q_xx);
-        add_mul_tn(gains, &s.qkx, nu, nx, nx, &mut s.v_xx);
-        add_mul_tn(&s.q_vx, gains, nu, nx, nx, &mut s.v_xx);
-        symmetrize(&mut s.v_xx, nx);
+        update_v_xx(gains, s);
         if !(all_finite(k) && all_finite(gains) && all_finite(&s.v_x) && all_finite(&s.v_xx)) {
             return false;
         }
@@ -195,45 +168,63 @@ pub(crate) fn backward(
 /// value appeared.
 fn riccati_tail(exp: &Expansion, gamma: f64, t: usize, tail_steps: usize, s: &mut Scratch) -> bool {
     let (nx, nu) = (s.nx, s.nu);
-    let f_x = &exp.f_x[t * nx * nx..(t + 1) * nx * nx];
-    let f_v = &exp.f_v[t * nx * nu..(t + 1) * nx * nu];
     let mut gains = vec![0.0; nu * nx];
     for _ in 0..tail_steps {
-        s.vxx_fx.fill(0.0);
-        add_mul(&s.v_xx, f_x, nx, nx, nx, &mut s.vxx_fx);
-        s.vxx_fv.fill(0.0);
-        add_mul(&s.v_xx, f_v, nx, nx, nu, &mut s.vxx_fv);
-        s.q_xx.copy_from_slice(&exp.c_xx[t * nx * nx..(t + 1) * nx * nx]);
-        add_mul_tn(f_x, &s.vxx_fx, nx, nx, nx, &mut s.q_xx);
-        s.q_vv.copy_from_slice(&exp.c_vv[t * nu * nu..(t + 1) * nu * nu]);
-        add_mul_tn(f_v, &s.vxx_fv, nx, nu, nu, &mut s.q_vv);
-        symmetrize(&mut s.q_vv, nu);
-        s.q_vx.copy_from_slice(&exp.c_vx[t * nu * nx..(t + 1) * nu * nx]);
-        add_mul_tn(f_v, &s.vxx_fx, nx, nu, nx, &mut s.q_vx);
+        second_order(exp, t, s);
         if !(all_finite(&s.q_vv) && all_finite(&s.q_vx) && all_finite(&s.q_xx)) {
             return false;
         }
-        regularized_inverse(
-            &s.q_vv,
-            nu,
-            gamma,
-            &mut s.eig_a,
-            &mut s.eig_vectors,
-            &mut s.eig_values,
-            &mut s.inverse,
-        );
-        gains.fill(0.0);
-        add_mul(&s.inverse, &s.q_vx, nu, nu, nx, &mut gains);
-        gains.iter_mut().for_each(|v| *v = -*v);
-        s.qkx.copy_from_slice(&s.q_vx);
-        add_mul(&s.q_vv, &gains, nu, nu, nx, &mut s.qkx);
-        s.v_xx.copy_from_slice(&s.q_xx);
-        add_mul_tn(&gains, &s.qkx, nu, nx, nx, &mut s.v_xx);
-        add_mul_tn(&s.q_vx, &gains, nu, nx, nx, &mut s.v_xx);
-        symmetrize(&mut s.v_xx, nx);
+        regularized_gains(gamma, s, &mut gains);
+        update_v_xx(&gains, s);
         if !all_finite(&s.v_xx) {
             return false;
         }
     }
     true
+}
+
+/// The second-order terms `Q_xx`, `Q_vv`, `Q_vx` of step `t` from `s.v_xx` (`V'_xx`).
+fn second_order(exp: &Expansion, t: usize, s: &mut Scratch) {
+    let (nx, nu) = (s.nx, s.nu);
+    let f_x = &exp.f_x[t * nx * nx..(t + 1) * nx * nx];
+    let f_v = &exp.f_v[t * nx * nu..(t + 1) * nx * nu];
+    s.vxx_fx.fill(0.0);
+    add_mul(&s.v_xx, f_x, nx, nx, nx, &mut s.vxx_fx);
+    s.vxx_fv.fill(0.0);
+    add_mul(&s.v_xx, f_v, nx, nx, nu, &mut s.vxx_fv);
+    s.q_xx.copy_from_slice(&exp.c_xx[t * nx * nx..(t + 1) * nx * nx]);
+    add_mul_tn(f_x, &s.vxx_fx, nx, nx, nx, &mut s.q_xx);
+    s.q_vv.copy_from_slice(&exp.c_vv[t * nu * nu..(t + 1) * nu * nu]);
+    add_mul_tn(f_v, &s.vxx_fv, nx, nu, nu, &mut s.q_vv);
+    symmetrize(&mut s.q_vv, nu);
+    s.q_vx.copy_from_slice(&exp.c_vx[t * nu * nx..(t + 1) * nu * nx]);
+    add_mul_tn(f_v, &s.vxx_fx, nx, nu, nx, &mut s.q_vx);
+}
+
+/// `s.inverse` = the regularised `Q_vv⁻¹` (see [`backward`]) and `gains` = `K = −Q̃_vv⁻¹ Q_vx`.
+fn regularized_gains(gamma: f64, s: &mut Scratch, gains: &mut [f64]) {
+    let (nx, nu) = (s.nx, s.nu);
+    regularized_inverse(
+        &s.q_vv,
+        nu,
+        gamma,
+        &mut s.eig_a,
+        &mut s.eig_vectors,
+        &mut s.eig_values,
+        &mut s.inverse,
+    );
+    gains.fill(0.0);
+    add_mul(&s.inverse, &s.q_vx, nu, nu, nx, gains);
+    gains.iter_mut().for_each(|v| *v = -*v);
+}
+
+/// `V_xx = Q_xx + Kᵀ qkx + Q_vxᵀ K` with `qkx = Q_vv K + Q_vx`.
+fn update_v_xx(gains: &[f64], s: &mut Scratch) {
+    let (nx, nu) = (s.nx, s.nu);
+    s.qkx.copy_from_slice(&s.q_vx);
+    add_mul(&s.q_vv, gains, nu, nu, nx, &mut s.qkx);
+    s.v_xx.copy_from_slice(&s.q_xx);
+    add_mul_tn(gains, &s.qkx, nu, nx, nx, &mut s.v_xx);
+    add_mul_tn(&s.q_vx, gains, nu, nx, nx, &mut s.v_xx);
+    symmetrize(&mut s.v_xx, nx);
 }
