@@ -17,6 +17,15 @@ fn report(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(text.lines().last().unwrap()).unwrap()
 }
 
+/// A JSON array of numbers.
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
 #[test]
 fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
     let r = report(&[
@@ -28,12 +37,7 @@ fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
         UPRIGHT,
     ]);
     let c = &r["closed_loop"];
-    let moduli: Vec<f64> = c["plant"]["moduli"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let moduli = floats(&c["plant"]["moduli"]);
     // The rapier plant against rigid-body equations: within 1e-4 (the simulation's
     // own error is below 1e-3 rad over 3 s).
     for (got, want) in moduli.iter().zip([1.020975, 0.801351, 0.791675, 0.791675]) {
@@ -41,12 +45,7 @@ fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
     }
     assert_eq!(c["plant"]["radius"].as_f64().unwrap(), moduli[0]);
     // The policy's gains, ∂u/∂(θ1, θ̇1, θ2, θ̇2), against central differences in numpy.
-    let gains: Vec<f64> = c["gains"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
+    let gains = floats(&c["gains"]);
     for (got, want) in gains.iter().zip([3.8550358, 1.60923413, 7.83743057, 1.06527785]) {
         assert!((got - want).abs() < 1e-6, "gains {gains:?}");
     }
