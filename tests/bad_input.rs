@@ -82,6 +82,10 @@ fn check_names_the_one_broken_key() {
             "PretrainPolicy.replan_margin: must be a finite number ≥ 0 (s), got -0.5",
         ),
         (
+            "stages.3.refine={type=\"Ilqr\",r_unsquashed=[0.01,0.01]}",
+            "PretrainPolicy.refine: r_unsquashed: has 2 entries for 1 inputs",
+        ),
+        (
             "stages.3.relabel={copies=0,var=0.01}",
             "PretrainPolicy.relabel.copies: must be at least 1",
         ),

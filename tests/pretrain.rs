@@ -255,3 +255,59 @@ fn relabelled_neighbours_carry_the_controllers_feedback_at_their_own_time() {
         .to_string();
     assert!(err.contains("PretrainPolicy.relabel.var"), "{err}");
 }
+
+#[test]
+fn refining_a_converged_plan_with_a_riccati_tail_keeps_its_swing_up_and_its_final_gains() {
+    // What `PretrainPolicy.refine` does with an `Ilqr` that has `tail_steps`: started
+    // from a converged plan's raw inputs, the refinement keeps the swing-up (the tail
+    // changes only the cost-to-go's curvature, not its gradient) while the gains near
+    // the end no longer fade towards the terminal cost's one-step gain.
+    let (cfg, plan) = true_model_plan();
+    let model = cfg.model.as_deref().unwrap();
+    let cost = cfg.cost.as_deref().unwrap();
+    let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
+    let mut table = serde_json::to_value(cfg.optimizer.as_deref().unwrap()).unwrap();
+    table["tail_steps"] = 100.into();
+    let refiner: Box<dyn ebpilco::api::TrajectoryOptimizer> = serde_json::from_value(table).unwrap();
+    let refined = refiner
+        .optimize(
+            model,
+            cost,
+            &x0,
+            plan.steps(),
+            Some(&plan.raw_inputs),
+            &mut Silent,
+        )
+        .unwrap();
+    // Same swing-up: no state moves by more than 0.05 (m, rad, or per s; 0.01 here, a
+    // velocity: the Newton steps with the tail's curvature find a little more) and the
+    // cost on the model is not higher than the converged plan's.
+    let moved = plan
+        .states
+        .iter()
+        .zip(&refined.states)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+        .fold(0.0f64, f64::max);
+    assert!(moved < 0.05, "the refined trajectory moved by {moved}");
+    assert!(
+        refined.cost() <= plan.cost(),
+        "{} vs {}",
+        refined.cost(),
+        plan.cost()
+    );
+    // The plain plan's last gain has faded (its pole-angle gain is under half the one
+    // 20 steps earlier); the refined plan's is within 5 % of its own 20 steps earlier.
+    let angle_gain = |p: &Plan, t: usize| p.gains[t][2];
+    let last = plan.steps() - 1;
+    let fade = |p: &Plan| angle_gain(p, last) / angle_gain(p, last - 20);
+    assert!(
+        fade(&plan).abs() < 0.5,
+        "plain plan: last/earlier gain {}",
+        fade(&plan)
+    );
+    assert!(
+        (fade(&refined) - 1.0).abs() < 0.05,
+        "refined: last/earlier gain {}",
+        fade(&refined)
+    );
+}

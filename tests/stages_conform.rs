@@ -125,6 +125,14 @@ fn policy_pretraining_with_a_longer_warm_started_replan_and_relabelling_conforms
     ]));
 }
 
+#[test]
+fn policy_pretraining_with_a_refined_replan_conforms() {
+    pretraining_conforms(config_with(&[
+        "stages.3.replan=true",
+        "stages.3.refine={type=\"Ilqr\",max_iterations=20,squash=true,r_unsquashed=[1e-3],tail_steps=20}",
+    ]));
+}
+
 fn pretraining_conforms(cfg: ExperimentConfig) {
     let data = random_data(&cfg);
     let spec = cfg.plant.spec();

@@ -5,7 +5,7 @@ use std::time::Instant;
 use ebpilco_api::rollout::InitialVariance;
 use ebpilco_api::{
     BayesianPretrain, Demonstrations, Details, DynamicsModel, Error, Policy, Preparation, PretrainMethod,
-    Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
+    Result, Stage, SystemSpec, Tables, TrajectoryOptimizer, TrialContext, TrialMetrics, TrialOutput,
 };
 use ebpilco_policies::TimeVaryingLinear;
 use rand_chacha::ChaCha8Rng;
@@ -32,7 +32,7 @@ pub enum PretrainChoice {
 /// trajectories from the initial-state distribution, sampling the model's posterior
 /// at each step as MC-PILCO's particles do, and pretrain the experiment's policy on
 /// the visited states and the controller's inputs ([`Policy::pretrain`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PretrainPolicy {
     /// `none`, `mse` or `bayesian`.
@@ -70,6 +70,16 @@ pub struct PretrainPolicy {
     /// from that one it refines it on the refitted model. False (default): zero control.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub replan_from_last: bool,
+    /// A second trajectory optimiser (a `[stages.refine]` table of any optimiser type)
+    /// run on the refitted model from the demonstrated plan's raw inputs (the
+    /// replan's, or the last exploration plan's), same length; the controller
+    /// demonstrated is then the refined plan. Started at a converged plan it keeps
+    /// that swing-up and changes what differs in its own settings — e.g. an `Ilqr`
+    /// with `tail_steps`, whose gains do not fade over the plan's end, where a
+    /// longer replan from zero control could settle on another swing-up. It must
+    /// squash as the experiment's `[optimizer]` does. None (default): no refinement.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refine: Option<Box<dyn TrajectoryOptimizer>>,
     /// Settings of the Bayesian objective.
     pub bayesian: BayesianPretrain,
     /// Relabelled neighbours of the demonstrations (off by default, the paper: the
@@ -135,6 +145,7 @@ impl Default for PretrainPolicy {
             replan: false,
             replan_margin: None,
             replan_from_last: false,
+            refine: None,
             bayesian: BayesianPretrain::default(),
             relabel: None,
         }
@@ -185,6 +196,8 @@ pub struct PretrainMetrics {
     pub seconds: f64,
     /// With `replan = true`: the replan's cost on the model and its iterations.
     pub replan: Option<(f64, usize)>,
+    /// With `refine`: the refined plan's cost on the model and its iterations.
+    pub refine: Option<(f64, usize)>,
 }
 
 impl TrialMetrics for PretrainMetrics {
@@ -197,6 +210,8 @@ impl TrialMetrics for PretrainMetrics {
             ("pretrain_seconds", Some(self.seconds)),
             ("replan_cost", self.replan.map(|(c, _)| c)),
             ("replan_iterations", self.replan.map(|(_, k)| k as f64)),
+            ("refine_cost", self.refine.map(|(c, _)| c)),
+            ("refine_iterations", self.refine.map(|(_, k)| k as f64)),
         ]
     }
 
@@ -209,6 +224,9 @@ impl TrialMetrics for PretrainMetrics {
             seconds: d.get("pretrain_seconds")?,
             replan: d
                 .pair("replan_cost", "replan_iterations")
+                .map(|(c, k)| (c, k as usize)),
+            refine: d
+                .pair("refine_cost", "refine_iterations")
                 .map(|(c, k)| (c, k as usize)),
         })
     }
@@ -225,6 +243,15 @@ impl Stage for PretrainPolicy {
 
     fn learns_from_earlier_trials(&self) -> bool {
         true
+    }
+
+    fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
+        if let Some(refiner) = &self.refine {
+            refiner
+                .check(spec)
+                .map_err(|e| Error::invalid("PretrainPolicy.refine", e.to_string()))?;
+        }
+        Ok(())
     }
 
     fn check(&self, tables: Tables) -> Result<()> {
@@ -264,6 +291,13 @@ impl Stage for PretrainPolicy {
                 "PretrainPolicy.replan_from_last",
                 "needs replan = true (it is where the replan starts)",
             ));
+        }
+        if self.refine.is_some() {
+            tables.require(
+                "PretrainPolicy.refine",
+                &["[cost]"],
+                "the refinement minimises the experiment's planning cost",
+            )?;
         }
         if let Some(relabel) = &self.relabel {
             if relabel.copies == 0 {
@@ -347,6 +381,40 @@ impl Stage for PretrainPolicy {
         } else {
             plan
         };
+        let mut refine_metrics = None;
+        let refined;
+        let plan = match &self.refine {
+            Some(refiner) => {
+                if refiner.squashes() != optimizer.squashes() {
+                    return Err(Error::invalid(
+                        "PretrainPolicy.refine",
+                        "must squash as the experiment's [optimizer] does (its `squash` setting): \
+                         it starts from that optimiser's raw inputs",
+                    ));
+                }
+                let cost = ctx
+                    .cost
+                    .ok_or_else(|| Error::invalid("PretrainPolicy", "refine needs [cost] in the config"))?;
+                refined = refiner.optimize(
+                    &*model,
+                    cost,
+                    &x_mean,
+                    plan.steps(),
+                    Some(&plan.raw_inputs),
+                    ctx.observer,
+                )?;
+                ctx.observer.message(&format!(
+                    "refined the plan: cost {:.3} → {:.3} in {} iterations ({})",
+                    plan.cost(),
+                    refined.cost(),
+                    refined.iterations(),
+                    refined.stop
+                ));
+                refine_metrics = Some((refined.cost(), refined.iterations()));
+                &refined
+            }
+            None => plan,
+        };
         let controller = TimeVaryingLinear::from_plan(plan, &ctx.spec.input_bounds, optimizer.squashes())?;
         let demos = simulate_on_model(
             &*model,
@@ -386,6 +454,7 @@ impl Stage for PretrainPolicy {
                 iterations: report.iterations,
                 seconds: report.seconds,
                 replan: replan_metrics,
+                refine: refine_metrics,
             }),
         })
     }

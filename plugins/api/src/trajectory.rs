@@ -250,3 +250,9 @@ pub trait TrajectoryOptimizer: std::fmt::Debug + Send + Sync {
     /// A boxed copy.
     fn clone_optimizer(&self) -> Box<dyn TrajectoryOptimizer>;
 }
+
+impl Clone for Box<dyn TrajectoryOptimizer> {
+    fn clone(&self) -> Self {
+        self.clone_optimizer()
+    }
+}
