@@ -2,8 +2,9 @@
 //! checked against an independent linearisation (the pendubot's Lagrangian equations
 //! for two uniform 0.5 kg × 0.5 m rods, differentiated at upright and discretised
 //! with the exact zero-order hold, the policy's gains by central differences; numpy
-//! and scipy's `expm`), which gives the committed seed-1 final policy the eigenvalue
-//! moduli 1.020975, 0.801351, 0.791675, 0.791675.
+//! and scipy's `expm`), which gives the final policy kept in `tests/data/pendubot-eb-run`
+//! (an EB-MC-PILCO pendubot run, its last trial; a fixed test case, not a result) the
+//! eigenvalue moduli 1.020975, 0.801351, 0.791675, 0.791675.
 
 mod common;
 
@@ -30,7 +31,7 @@ fn floats(v: &serde_json::Value) -> Vec<f64> {
 fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
     let r = report(&[
         "apply",
-        "models/pendubot/results/eb-mc-pilco/seed1",
+        "tests/data/pendubot-eb-run",
         "--episodes",
         "1",
         "--linearize-at",
@@ -59,7 +60,7 @@ fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
 fn a_state_of_the_wrong_length_is_an_error_naming_the_states() {
     let out = ebpilco(&[
         "apply",
-        "models/pendubot/results/eb-mc-pilco/seed1",
+        "tests/data/pendubot-eb-run",
         "--episodes",
         "1",
         "--linearize-at",
