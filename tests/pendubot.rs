@@ -122,3 +122,51 @@ fn gp_ilqr_learns_from_config_into_a_self_contained_run_folder() {
     );
     assert!(out.join("pendubot.urdf").is_file());
 }
+
+#[test]
+fn eb_mc_pilco_learns_from_config_with_its_refined_replan() {
+    // The pendubot EB config, shortened (1.5 s trials, one iLQR trial, one light
+    // MC-PILCO trial): the pretraining replans on the refitted model and refines that
+    // plan (`[stages.refine]`), and the first MC-PILCO trial books both.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut args = vec![
+        "run",
+        "models/pendubot/eb-mc-pilco.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    for set in [
+        "rollout.horizon=1.5",
+        "success.window=0.5",
+        "stages.2.trials=1",
+        "stages.4.trials=1",
+        "stages.4.particle_margin=0",
+        "stages.4.optimizer.particles=10",
+        "stages.4.optimizer.first_steps=5",
+        "stages.4.optimizer.min_step=1",
+        "stages.4.optimizer.window=2",
+    ] {
+        args.extend(["--set", set]);
+    }
+    let text = stdout(&ebpilco(&args));
+    assert!(text.contains("3 trial(s)"), "{text}");
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trial_002/metrics.json")).unwrap()).unwrap();
+    let details = metrics["metrics"]["details"].as_array().unwrap();
+    let get = |name: &str| {
+        details
+            .iter()
+            .find(|d| d[0] == name)
+            .and_then(|d| d[1].as_f64())
+            .unwrap_or_else(|| panic!("no {name} in {details:?}"))
+    };
+    let (replan, refined) = (get("replan_cost"), get("refine_cost"));
+    // Started from the replan's inputs, the refinement cannot end costlier on the model.
+    assert!(
+        refined.is_finite() && refined <= replan,
+        "replan {replan}, refined {refined}"
+    );
+    assert!(get("refine_iterations") >= 1.0);
+    assert!(get("pretrain_points") > 0.0);
+}
