@@ -7,7 +7,7 @@ use ebpilco_api::{
     Bounds, Demonstrations, Dropout, Error, Observer, Policy, PretrainMethod, PretrainReport, Result,
     SystemSpec, Tape,
 };
-use rand::{Rng, RngExt};
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -128,6 +128,10 @@ struct RbfTape {
     dz: Vec<f64>,
     /// Per-particle scratch.
     work: Vec<f64>,
+    /// `∂L/∂(d²)` and `mask · φ` of one block of basis functions, `2 × LANES × cap`.
+    block: Vec<f64>,
+    /// Random words of the dropout masks, `basis × ⌈cap/2⌉`.
+    draws: Vec<u64>,
 }
 
 ebpilco_api::simd_kernel! {
@@ -141,6 +145,32 @@ ebpilco_api::simd_kernel! {
     /// Runs [`backward_batch`] compiled for the CPU's widest vectors.
     fn run_backward(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
         backward_batch(p, basis, t, d_theta)
+    }
+}
+
+ebpilco_api::simd_kernel! {
+    /// Runs [`masks_from_draws`] compiled for the CPU's widest vectors.
+    fn run_masks(draws: &[u64], mask: &mut [f64], m: usize, cap: usize, keep: f64, threshold: u64) {
+        masks_from_draws(draws, mask, m, cap, keep, threshold)
+    }
+}
+
+/// The dropout factors of `m` particles per basis function from `⌈m/2⌉` random words
+/// each: particle `2j` keeps (factor `keep`) when the low half of word `j` is at or
+/// above `threshold`, particle `2j + 1` by the high half; else it drops (0).
+#[inline(always)]
+fn masks_from_draws(draws: &[u64], mask: &mut [f64], m: usize, cap: usize, keep: f64, threshold: u64) {
+    let words = m.div_ceil(2);
+    let factor = |half: u64| if half >= threshold { keep } else { 0.0 };
+    for (row, out) in draws.chunks_exact(words).zip(mask.chunks_mut(cap)) {
+        let mut pairs = out[..m].chunks_exact_mut(2);
+        for (pair, &r) in pairs.by_ref().zip(row) {
+            pair[0] = factor(r & 0xffff_ffff);
+            pair[1] = factor(r >> 32);
+        }
+        if let [last] = pairs.into_remainder() {
+            *last = factor(row[words - 1] & 0xffff_ffff);
+        }
     }
 }
 
@@ -191,47 +221,162 @@ fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
     }
 }
 
+/// Basis functions whose sums over particles [`backward_batch`] runs side by side,
+/// one per vector lane (eight `f64`: one AVX-512 register, two AVX2 ones).
+const LANES: usize = 8;
+
 /// Reverse mode of [`forward_batch`] from `t.da`: adds into `d_theta` and writes `t.dz`.
+///
+/// The parameter gradients are sums over particles; summed one basis function at a
+/// time, each is a chain of dependent additions that leaves the vector units idle.
+/// Blocks of [`LANES`] basis functions run those chains side by side instead, each
+/// lane adding in particle order, and the remaining basis functions go one at a time:
+/// every sum adds the same terms in the same order either way, so the result is the
+/// same to the last bit (tested).
 #[inline(always)]
 fn backward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
-    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
+    let (cap, d) = (t.cap, p.dim());
     let mut inv_l2 = [0.0f64; 16];
     for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
         *v = (-2.0 * l).exp();
     }
+    t.dz[..d * cap].fill(0.0);
+    let blocked = basis / LANES * LANES;
+    for i0 in (0..blocked).step_by(LANES) {
+        backward_block(p, basis, i0, &inv_l2, t, d_theta);
+    }
+    for i in blocked..basis {
+        backward_one(p, basis, i, &inv_l2, t, d_theta);
+    }
+}
+
+/// The gradient terms of basis functions `i0 .. i0 + LANES`: what is per particle
+/// runs one basis function at a time (contiguous, vectorised across particles), the
+/// sums over particles one basis function per lane.
+#[inline(always)]
+fn backward_block(
+    p: &RbfParameters,
+    basis: usize,
+    i0: usize,
+    inv_l2: &[f64; 16],
+    t: &mut RbfTape,
+    d_theta: &mut [f64],
+) {
+    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
     let (d_logl, rest) = d_theta.split_at_mut(d);
     let (d_c, d_w) = rest.split_at_mut(basis * d);
-    t.dz[..d * cap].fill(0.0);
-    for i in 0..basis {
+    let mut centres = [[0.0; LANES]; 16];
+    for (l, i) in (i0..i0 + LANES).enumerate() {
+        for (dd, row) in centres.iter_mut().enumerate().take(d) {
+            row[l] = p.centres[i * d + dd];
+        }
+    }
+    let (hs, dms) = t.block.split_at_mut(LANES * cap);
+    for (l, i) in (i0..i0 + LANES).enumerate() {
         let (phi, mask) = (&t.phi[i * cap..i * cap + m], &t.mask[i * cap..i * cap + m]);
+        let dm = &mut dms[l * cap..l * cap + m];
+        for ((v, &f), &mk) in dm.iter_mut().zip(phi).zip(mask) {
+            *v = mk * f;
+        }
         // h = ∂L/∂(d²_i) = −(Σ_k ∂L/∂a_k w_ki) · mask · φ
-        let h = &mut t.work[..m];
+        let h = &mut hs[l * cap..l * cap + m];
         h.fill(0.0);
         for k in 0..nu {
             let w = p.weights[k * basis + i];
-            let da = &t.da[k * cap..k * cap + m];
-            let mut dw = 0.0;
-            for q in 0..m {
-                let dm = mask[q] * phi[q];
-                dw += da[q] * dm;
-                h[q] -= da[q] * w * dm;
+            for ((h, &da), &dm) in h.iter_mut().zip(&t.da[k * cap..k * cap + m]).zip(dm.iter()) {
+                *h -= da * w * dm;
             }
-            d_w[k * basis + i] += dw;
         }
+        // ∂L/∂z sums over the basis functions: in order, as one at a time would.
         for dd in 0..d {
-            let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
+            let (c, s) = (centres[dd][l], inv_l2[dd]);
             let (z, dz) = (&t.z[dd * cap..dd * cap + m], &mut t.dz[dd * cap..dd * cap + m]);
-            let (mut sum_e, mut sum_e_diff) = (0.0, 0.0);
-            for q in 0..m {
-                let diff = z[q] - c;
-                let e = 2.0 * h[q] * diff * s;
-                dz[q] += e;
-                sum_e += e;
-                sum_e_diff += e * diff;
+            for ((dz, &z), &h) in dz.iter_mut().zip(z).zip(h.iter()) {
+                let diff = z - c;
+                *dz += 2.0 * h * diff * s;
             }
-            d_c[i * d + dd] -= sum_e;
-            d_logl[dd] -= sum_e_diff;
         }
+    }
+    let (hs, dms) = (lane_rows(hs, cap, m), lane_rows(dms, cap, m));
+    for k in 0..nu {
+        let da = &t.da[k * cap..k * cap + m];
+        let mut dw = [0.0; LANES];
+        for (q, &da) in da.iter().enumerate() {
+            for l in 0..LANES {
+                dw[l] += da * dms[l][q];
+            }
+        }
+        for (l, v) in dw.iter().enumerate() {
+            d_w[k * basis + i0 + l] += v;
+        }
+    }
+    let (mut sum_e, mut sum_e_diff) = ([[0.0; LANES]; 16], [[0.0; LANES]; 16]);
+    for q in 0..m {
+        let h: [f64; LANES] = std::array::from_fn(|l| hs[l][q]);
+        for dd in 0..d {
+            let (z, s) = (t.z[dd * cap + q], inv_l2[dd]);
+            for l in 0..LANES {
+                let diff = z - centres[dd][l];
+                let e = 2.0 * h[l] * diff * s;
+                sum_e[dd][l] += e;
+                sum_e_diff[dd][l] += e * diff;
+            }
+        }
+    }
+    for (l, i) in (i0..i0 + LANES).enumerate() {
+        for dd in 0..d {
+            d_c[i * d + dd] -= sum_e[dd][l];
+            d_logl[dd] -= sum_e_diff[dd][l];
+        }
+    }
+}
+
+/// The first `m` entries of each of the [`LANES`] rows of length `cap` in `rows`.
+#[inline(always)]
+fn lane_rows(rows: &[f64], cap: usize, m: usize) -> [&[f64]; LANES] {
+    std::array::from_fn(|l| &rows[l * cap..l * cap + m])
+}
+
+/// The gradient terms of basis function `i` alone.
+#[inline(always)]
+fn backward_one(
+    p: &RbfParameters,
+    basis: usize,
+    i: usize,
+    inv_l2: &[f64; 16],
+    t: &mut RbfTape,
+    d_theta: &mut [f64],
+) {
+    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
+    let (d_logl, rest) = d_theta.split_at_mut(d);
+    let (d_c, d_w) = rest.split_at_mut(basis * d);
+    let (phi, mask) = (&t.phi[i * cap..i * cap + m], &t.mask[i * cap..i * cap + m]);
+    let h = &mut t.work[..m];
+    h.fill(0.0);
+    for k in 0..nu {
+        let w = p.weights[k * basis + i];
+        let da = &t.da[k * cap..k * cap + m];
+        let mut dw = 0.0;
+        for q in 0..m {
+            let dm = mask[q] * phi[q];
+            dw += da[q] * dm;
+            h[q] -= da[q] * w * dm;
+        }
+        d_w[k * basis + i] += dw;
+    }
+    for dd in 0..d {
+        let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
+        let (z, dz) = (&t.z[dd * cap..dd * cap + m], &mut t.dz[dd * cap..dd * cap + m]);
+        let (mut sum_e, mut sum_e_diff) = (0.0, 0.0);
+        for q in 0..m {
+            let diff = z[q] - c;
+            let e = 2.0 * h[q] * diff * s;
+            dz[q] += e;
+            sum_e += e;
+            sum_e_diff += e * diff;
+        }
+        d_c[i * d + dd] -= sum_e;
+        d_logl[dd] -= sum_e_diff;
     }
 }
 
@@ -518,6 +663,8 @@ impl Policy for RbfPolicy {
             da: vec![0.0; particles * nu],
             dz: vec![0.0; particles * d],
             work: vec![0.0; particles],
+            block: vec![0.0; 2 * LANES * particles],
+            draws: vec![0; b * particles.div_ceil(2)],
         }))
     }
 
@@ -555,15 +702,13 @@ impl Policy for RbfPolicy {
                 // or above p·2³² (exact for the schedule's 0.25 and 0.125).
                 let keep = 1.0 / (1.0 - prob);
                 let threshold = (prob * 4_294_967_296.0) as u64;
-                for i in 0..b {
-                    for pair in t.mask[i * cap..i * cap + m].chunks_mut(2) {
-                        let r = rng.next_u64();
-                        pair[0] = if (r & 0xffff_ffff) < threshold { 0.0 } else { keep };
-                        if let Some(second) = pair.get_mut(1) {
-                            *second = if (r >> 32) < threshold { 0.0 } else { keep };
-                        }
-                    }
-                }
+                // The same draws as one `next_u64` per pair of particles and basis
+                // function, taken in one fill; then a branch-free test per particle
+                // (a quarter of the draws drop, which no branch predicts).
+                let words = m.div_ceil(2);
+                let draws = &mut t.draws[..b * words];
+                rng.fill(draws);
+                run_masks(draws, &mut t.mask, m, cap, keep, threshold);
             }
             _ => {
                 for i in 0..b {
@@ -730,5 +875,129 @@ impl Policy for RbfPolicy {
 
     fn clone_policy(&self) -> Box<dyn Policy> {
         Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ebpilco_api::{Dropout, PositionVelocity};
+    use rand::{Rng, SeedableRng};
+
+    /// A cart-pole-like layout with two inputs, so the per-input sums are exercised.
+    fn spec() -> SystemSpec {
+        SystemSpec {
+            state_names: ["p", "p_dot", "theta", "theta_dot"].map(String::from).to_vec(),
+            input_names: vec!["u".into(), "v".into()],
+            dt: 0.05,
+            input_bounds: vec![Bounds::symmetric(10.0), Bounds::symmetric(2.0)],
+            angles: vec![2],
+            position_velocity: vec![
+                PositionVelocity {
+                    position: 0,
+                    velocity: 1,
+                },
+                PositionVelocity {
+                    position: 2,
+                    velocity: 3,
+                },
+            ],
+            chain: None,
+        }
+    }
+
+    #[test]
+    fn dropout_masks_are_one_draw_per_pair_of_particles() {
+        // The masks' definition: for each basis function in turn, one 64-bit draw per
+        // pair of particles; the low half decides the first, the high half the second.
+        for m in [36, 37] {
+            let mut policy = RbfPolicy {
+                basis: 5,
+                learned: None,
+            };
+            policy
+                .initialize(&spec(), &mut ChaCha8Rng::seed_from_u64(3))
+                .unwrap();
+            let x = vec![0.1; m * 4];
+            let mut u = vec![0.0; m * 2];
+            let mut tape = policy.new_tape(m).unwrap();
+            let mut masks = ChaCha8Rng::seed_from_u64(4);
+            let dropout = Some(Dropout {
+                p: 0.25,
+                rng: &mut masks,
+            });
+            policy.act_batch(&x, 0, dropout, &mut tape, &mut u).unwrap();
+            let t = tape.downcast_mut::<RbfTape>().unwrap();
+            let mut reference = ChaCha8Rng::seed_from_u64(4);
+            let (mut kept, keep) = (0, 1.0 / 0.75);
+            for i in 0..5 {
+                let mut expected = vec![0.0; m];
+                for pair in expected.chunks_mut(2) {
+                    let r = reference.next_u64();
+                    for (v, half) in pair.iter_mut().zip([r & 0xffff_ffff, r >> 32]) {
+                        *v = if half < (1u64 << 30) { 0.0 } else { keep };
+                    }
+                }
+                assert_eq!(
+                    &t.mask[i * m..(i + 1) * m],
+                    &expected[..],
+                    "basis {i}, {m} particles"
+                );
+                kept += expected.iter().filter(|&&v| v > 0.0).count();
+            }
+            assert!((0.6..0.9).contains(&(kept as f64 / (5 * m) as f64)));
+            assert_eq!(masks.next_u64(), reference.next_u64(), "the same number of draws");
+        }
+    }
+
+    #[test]
+    fn blocked_backward_equals_one_basis_function_at_a_time_to_the_bit() {
+        // 21 basis functions: two blocks of LANES and five alone; 37 particles.
+        let mut policy = RbfPolicy {
+            basis: 21,
+            learned: None,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        policy.initialize(&spec(), &mut rng).unwrap();
+        let mut theta = policy.parameters();
+        for v in &mut theta[..5] {
+            *v = 0.5;
+        }
+        policy.set_parameters(&theta).unwrap();
+        let m = 37;
+        let x: Vec<f64> = (0..m * 4).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let mut u = vec![0.0; m * 2];
+        let mut tape = policy.new_tape(m).unwrap();
+        let mut masks = ChaCha8Rng::seed_from_u64(8);
+        let dropout = Some(Dropout {
+            p: 0.25,
+            rng: &mut masks,
+        });
+        policy.act_batch(&x, 0, dropout, &mut tape, &mut u).unwrap();
+        let t = tape.downcast_mut::<RbfTape>().unwrap();
+        for v in &mut t.da[..] {
+            *v = rng.random_range(-1.0..1.0);
+        }
+        let p = policy.learned.as_ref().unwrap();
+        let n = theta.len();
+        let start: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+
+        let mut blocked = start.clone();
+        run_backward(p, 21, t, &mut blocked);
+        let dz_blocked = t.dz.clone();
+
+        let mut inv_l2 = [0.0f64; 16];
+        for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
+            *v = (-2.0 * l).exp();
+        }
+        let mut one_at_a_time = start.clone();
+        t.dz.fill(0.0);
+        for i in 0..21 {
+            backward_one(p, 21, i, &inv_l2, t, &mut one_at_a_time);
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&blocked), bits(&one_at_a_time), "parameter gradient");
+        assert_eq!(bits(&dz_blocked), bits(&t.dz), "input gradient");
+        assert!(blocked.iter().zip(&start).filter(|(a, b)| a != b).count() > n / 2);
     }
 }
