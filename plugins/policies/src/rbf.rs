@@ -114,10 +114,9 @@ struct RbfTape {
     x: Vec<f64>,
     /// Policy inputs, `D × cap`.
     z: Vec<f64>,
-    /// Activations, `basis × cap`.
-    phi: Vec<f64>,
-    /// Dropout factors (0 or 1/(1−p)), `basis × cap`.
-    mask: Vec<f64>,
+    /// Activations times their dropout factors (0 or 1/(1−p); 1 without dropout),
+    /// `basis × cap`: all the backward pass needs of them.
+    dm: Vec<f64>,
     /// Sums before squashing, `nu × cap`.
     a: Vec<f64>,
     /// `∂u/∂a`, `nu × cap`.
@@ -128,16 +127,27 @@ struct RbfTape {
     dz: Vec<f64>,
     /// Per-particle scratch.
     work: Vec<f64>,
-    /// `∂L/∂(d²)` and `mask · φ` of one block of basis functions, `2 × LANES × cap`.
-    block: Vec<f64>,
-    /// Random words of the dropout masks, `basis × ⌈cap/2⌉`.
+    /// One basis function's dropout factors, `cap`.
+    mask: Vec<f64>,
+    /// The random words they come from, `⌈cap/2⌉`.
     draws: Vec<u64>,
+    /// `∂L/∂(d²)` of one block of basis functions, `LANES × cap`.
+    block: Vec<f64>,
+}
+
+/// Where a batch's dropout factors come from: per basis function, one 64-bit word of
+/// `rng` per pair of particles; a particle keeps the basis function (factor `keep`)
+/// when its 32-bit half of the word is at or above `threshold`, else drops it (0).
+struct DropoutDraws<'a> {
+    rng: &'a mut ChaCha8Rng,
+    keep: f64,
+    threshold: u64,
 }
 
 ebpilco_api::simd_kernel! {
     /// Runs [`forward_batch`] compiled for the CPU's widest vectors (`ebpilco_api::simd`).
-    fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
-        forward_batch(p, basis, t)
+    fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape, dropout: Option<DropoutDraws<'_>>) {
+        forward_batch(p, basis, t, dropout)
     }
 }
 
@@ -148,35 +158,25 @@ ebpilco_api::simd_kernel! {
     }
 }
 
-ebpilco_api::simd_kernel! {
-    /// Runs [`masks_from_draws`] compiled for the CPU's widest vectors.
-    fn run_masks(draws: &[u64], mask: &mut [f64], m: usize, cap: usize, keep: f64, threshold: u64) {
-        masks_from_draws(draws, mask, m, cap, keep, threshold)
-    }
-}
-
-/// The dropout factors of `m` particles per basis function from `⌈m/2⌉` random words
-/// each: particle `2j` keeps (factor `keep`) when the low half of word `j` is at or
-/// above `threshold`, particle `2j + 1` by the high half; else it drops (0).
+/// The dropout factors of `m` particles from `⌈m/2⌉` random words (see
+/// [`DropoutDraws`]): particle `2j` by the low half of word `j`, `2j + 1` by the high
+/// half. Branch-free: a quarter of the particles drop, which no branch predicts.
 #[inline(always)]
-fn masks_from_draws(draws: &[u64], mask: &mut [f64], m: usize, cap: usize, keep: f64, threshold: u64) {
-    let words = m.div_ceil(2);
+fn masks_from_draws(draws: &[u64], mask: &mut [f64], keep: f64, threshold: u64) {
     let factor = |half: u64| if half >= threshold { keep } else { 0.0 };
-    for (row, out) in draws.chunks_exact(words).zip(mask.chunks_mut(cap)) {
-        let mut pairs = out[..m].chunks_exact_mut(2);
-        for (pair, &r) in pairs.by_ref().zip(row) {
-            pair[0] = factor(r & 0xffff_ffff);
-            pair[1] = factor(r >> 32);
-        }
-        if let [last] = pairs.into_remainder() {
-            *last = factor(row[words - 1] & 0xffff_ffff);
-        }
+    let mut pairs = mask.chunks_exact_mut(2);
+    for (pair, &r) in pairs.by_ref().zip(draws) {
+        pair[0] = factor(r & 0xffff_ffff);
+        pair[1] = factor(r >> 32);
+    }
+    if let [last] = pairs.into_remainder() {
+        *last = factor(draws[draws.len() - 1] & 0xffff_ffff);
     }
 }
 
-/// Features, activations and pre-squash sums of the `t.m` particles in `t.x`.
+/// Features, masked activations and pre-squash sums of the `t.m` particles in `t.x`.
 #[inline(always)]
-fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
+fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, mut dropout: Option<DropoutDraws<'_>>) {
     let (m, cap, nx, d, nu) = (t.m, t.cap, p.nx, p.dim(), p.bounds.len());
     let (nr, na) = (p.raw.len(), p.angles.len());
     for q in 0..m {
@@ -197,6 +197,10 @@ fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
     for k in 0..nu {
         t.a[k * cap..k * cap + m].fill(0.0);
     }
+    let mask = &mut t.mask[..m];
+    if dropout.is_none() {
+        mask.fill(1.0);
+    }
     for i in 0..basis {
         let d2 = &mut t.work[..m];
         d2.fill(0.0);
@@ -207,16 +211,32 @@ fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape) {
                 *acc += diff * diff * s;
             }
         }
-        let phi = &mut t.phi[i * cap..i * cap + m];
-        for (f, &v) in phi.iter_mut().zip(d2.iter()) {
-            *f = exp_nonpositive(-v);
+        let phi = d2;
+        for f in phi.iter_mut() {
+            *f = exp_nonpositive(-*f);
         }
-        let mask = &t.mask[i * cap..i * cap + m];
+        if let Some(DropoutDraws { rng, keep, threshold }) = &mut dropout {
+            // Basis function by basis function, as the draws are defined.
+            let draws = &mut t.draws[..m.div_ceil(2)];
+            rng.fill(draws);
+            masks_from_draws(draws, mask, *keep, *threshold);
+        }
         for k in 0..nu {
             let w = p.weights[k * basis + i];
-            for ((a, &f), &mk) in t.a[k * cap..k * cap + m].iter_mut().zip(phi.iter()).zip(mask) {
+            for ((a, &f), &mk) in t.a[k * cap..k * cap + m]
+                .iter_mut()
+                .zip(phi.iter())
+                .zip(mask.iter())
+            {
                 *a += w * mk * f;
             }
+        }
+        for ((v, &f), &mk) in t.dm[i * cap..i * cap + m]
+            .iter_mut()
+            .zip(phi.iter())
+            .zip(mask.iter())
+        {
+            *v = mk * f;
         }
     }
 }
@@ -271,13 +291,9 @@ fn backward_block(
             row[l] = p.centres[i * d + dd];
         }
     }
-    let (hs, dms) = t.block.split_at_mut(LANES * cap);
+    let hs = &mut t.block[..LANES * cap];
     for (l, i) in (i0..i0 + LANES).enumerate() {
-        let (phi, mask) = (&t.phi[i * cap..i * cap + m], &t.mask[i * cap..i * cap + m]);
-        let dm = &mut dms[l * cap..l * cap + m];
-        for ((v, &f), &mk) in dm.iter_mut().zip(phi).zip(mask) {
-            *v = mk * f;
-        }
+        let dm = &t.dm[i * cap..i * cap + m];
         // h = ∂L/∂(d²_i) = −(Σ_k ∂L/∂a_k w_ki) · mask · φ
         let h = &mut hs[l * cap..l * cap + m];
         h.fill(0.0);
@@ -297,7 +313,7 @@ fn backward_block(
             }
         }
     }
-    let (hs, dms) = (lane_rows(hs, cap, m), lane_rows(dms, cap, m));
+    let (hs, dms) = (lane_rows(hs, cap, m), lane_rows(&t.dm[i0 * cap..], cap, m));
     for k in 0..nu {
         let da = &t.da[k * cap..k * cap + m];
         let mut dw = [0.0; LANES];
@@ -350,7 +366,7 @@ fn backward_one(
     let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
     let (d_logl, rest) = d_theta.split_at_mut(d);
     let (d_c, d_w) = rest.split_at_mut(basis * d);
-    let (phi, mask) = (&t.phi[i * cap..i * cap + m], &t.mask[i * cap..i * cap + m]);
+    let dm = &t.dm[i * cap..i * cap + m];
     let h = &mut t.work[..m];
     h.fill(0.0);
     for k in 0..nu {
@@ -358,9 +374,8 @@ fn backward_one(
         let da = &t.da[k * cap..k * cap + m];
         let mut dw = 0.0;
         for q in 0..m {
-            let dm = mask[q] * phi[q];
-            dw += da[q] * dm;
-            h[q] -= da[q] * w * dm;
+            dw += da[q] * dm[q];
+            h[q] -= da[q] * w * dm[q];
         }
         d_w[k * basis + i] += dw;
     }
@@ -656,15 +671,15 @@ impl Policy for RbfPolicy {
             m: 0,
             x: vec![0.0; particles * p.nx],
             z: vec![0.0; particles * d],
-            phi: vec![0.0; particles * b],
-            mask: vec![1.0; particles * b],
+            dm: vec![0.0; particles * b],
             a: vec![0.0; particles * nu],
             slope: vec![0.0; particles * nu],
             da: vec![0.0; particles * nu],
             dz: vec![0.0; particles * d],
             work: vec![0.0; particles],
-            block: vec![0.0; 2 * LANES * particles],
-            draws: vec![0; b * particles.div_ceil(2)],
+            mask: vec![1.0; particles],
+            draws: vec![0; particles.div_ceil(2)],
+            block: vec![0.0; LANES * particles],
         }))
     }
 
@@ -696,27 +711,17 @@ impl Policy for RbfPolicy {
         t.m = m;
         t.x[..m * nx].copy_from_slice(x);
         let cap = t.cap;
-        match dropout {
-            Some(Dropout { p: prob, rng }) if prob > 0.0 => {
-                // Two Bernoulli draws per 64 random bits: keep when a 32-bit half is at
-                // or above p·2³² (exact for the schedule's 0.25 and 0.125).
-                let keep = 1.0 / (1.0 - prob);
-                let threshold = (prob * 4_294_967_296.0) as u64;
-                // The same draws as one `next_u64` per pair of particles and basis
-                // function, taken in one fill; then a branch-free test per particle
-                // (a quarter of the draws drop, which no branch predicts).
-                let words = m.div_ceil(2);
-                let draws = &mut t.draws[..b * words];
-                rng.fill(draws);
-                run_masks(draws, &mut t.mask, m, cap, keep, threshold);
-            }
-            _ => {
-                for i in 0..b {
-                    t.mask[i * cap..i * cap + m].fill(1.0);
-                }
-            }
-        }
-        run_forward(p, b, t);
+        let draws = match dropout {
+            // Two Bernoulli draws per 64 random bits: keep when a 32-bit half is at or
+            // above p·2³² (exact for the schedule's 0.25 and 0.125).
+            Some(Dropout { p: prob, rng }) if prob > 0.0 => Some(DropoutDraws {
+                rng,
+                keep: 1.0 / (1.0 - prob),
+                threshold: (prob * 4_294_967_296.0) as u64,
+            }),
+            _ => None,
+        };
+        run_forward(p, b, t, draws);
         for q in 0..m {
             for k in 0..nu {
                 let (s, ds, _) = Squashing::from_bounds(&p.bounds[k]).derivatives(t.a[k * cap + q]);
@@ -918,9 +923,11 @@ mod tests {
             policy
                 .initialize(&spec(), &mut ChaCha8Rng::seed_from_u64(3))
                 .unwrap();
-            let x = vec![0.1; m * 4];
+            let x: Vec<f64> = (0..m * 4).map(|k| 0.01 * k as f64).collect();
             let mut u = vec![0.0; m * 2];
             let mut tape = policy.new_tape(m).unwrap();
+            policy.act_batch(&x, 0, None, &mut tape, &mut u).unwrap();
+            let phi = tape.downcast_mut::<RbfTape>().unwrap().dm.clone();
             let mut masks = ChaCha8Rng::seed_from_u64(4);
             let dropout = Some(Dropout {
                 p: 0.25,
@@ -938,12 +945,15 @@ mod tests {
                         *v = if half < (1u64 << 30) { 0.0 } else { keep };
                     }
                 }
+                kept += expected.iter().filter(|&&v| v > 0.0).count();
+                for (v, f) in expected.iter_mut().zip(&phi[i * m..(i + 1) * m]) {
+                    *v *= f;
+                }
                 assert_eq!(
-                    &t.mask[i * m..(i + 1) * m],
+                    &t.dm[i * m..(i + 1) * m],
                     &expected[..],
                     "basis {i}, {m} particles"
                 );
-                kept += expected.iter().filter(|&&v| v > 0.0).count();
             }
             assert!((0.6..0.9).contains(&(kept as f64 / (5 * m) as f64)));
             assert_eq!(masks.next_u64(), reference.next_u64(), "the same number of draws");
