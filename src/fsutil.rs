@@ -66,6 +66,7 @@ pub fn write_with<E: From<Error>>(
     ext: &str,
     produce: impl FnOnce(&Path) -> Result<(), E>,
 ) -> Result<(), E> {
+    check_output_folder(path)?;
     let target = resolve_output(path)?;
     let special = match std::fs::metadata(&target) {
         Ok(meta) if meta.is_dir() => {
@@ -99,6 +100,31 @@ pub fn write_with<E: From<Error>>(
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Refuses an output path whose folder does not exist (or is not a folder), naming
+/// both: a command can check this before its work, not only when it writes.
+pub fn check_output_folder(path: &Path) -> Result<(), Error> {
+    let target = resolve_output(path)?;
+    let folder = match target.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => return Ok(()),
+    };
+    if folder.is_dir() {
+        return Ok(());
+    }
+    let what = if folder.exists() {
+        "is not a folder"
+    } else {
+        "does not exist"
+    };
+    Err(Error::invalid(
+        path.display().to_string(),
+        format!(
+            "cannot be written: its folder {} {what}; create it first",
+            folder.display()
+        ),
+    ))
 }
 
 /// Writes `bytes` to `path` (see [`write_with`]): readers of a regular file see the
@@ -192,6 +218,27 @@ mod tests {
         });
         assert!(result.is_err());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn an_output_in_a_missing_folder_names_the_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("missing/plan.csv");
+        let err = write_atomic(&out, b"x").unwrap_err().to_string();
+        assert!(
+            err.contains("cannot be written: its folder") && err.contains("missing does not exist"),
+            "{err}"
+        );
+        assert!(
+            !err.contains(".plan.csv."),
+            "the temporary file is not the user's business: {err}"
+        );
+        std::fs::write(dir.path().join("file"), "x").unwrap();
+        let err = check_output_folder(&dir.path().join("file/plan.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("file is not a folder"), "{err}");
+        check_output_folder(Path::new("plan.csv")).unwrap();
     }
 
     #[test]

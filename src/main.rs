@@ -414,11 +414,26 @@ fn quiet_on_broken_pipe() {
     }
 }
 
+/// The error and its causes, `outer: inner: …`, leaving out a cause whose text the
+/// message before it already ends with (an I/O error names its path and its cause).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in err.chain() {
+        let cause = cause.to_string();
+        if text.is_empty() {
+            text = cause;
+        } else if !text.ends_with(&cause) {
+            text = format!("{text}: {cause}");
+        }
+    }
+    text
+}
+
 fn main() {
     #[cfg(unix)]
     quiet_on_broken_pipe();
     if let Err(err) = run(Cli::parse()) {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", error_chain(&err));
         std::process::exit(1);
     }
 }

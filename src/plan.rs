@@ -112,6 +112,9 @@ pub fn plan(mut cfg: PlanTables, opts: &PlanOptions) -> Result<Option<EpisodeRep
         );
     }
     let steps = cfg.rollout.check(spec.dt, spec.state_dim())?;
+    // Before the optimisation, which can take minutes: where its result goes.
+    crate::fsutil::check_output_folder(&opts.out)?;
+    crate::fsutil::check_output_folder(&gains_path(&opts.out))?;
     let plan_steps = steps + (opts.margin / spec.dt).round() as usize;
     let x0 = cfg.rollout.mean(&cfg.plant.rest_state());
     let start = std::time::Instant::now();

@@ -171,3 +171,25 @@ fn check_refuses_a_learning_stage_with_no_trial_before_it() {
         "{err}"
     );
 }
+
+#[test]
+fn plan_refuses_a_missing_output_folder_before_it_plans() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("missing/plan.csv");
+    let err = stderr(&ebpilco(&[
+        "plan",
+        "models/cartpole/ilqr-true-model.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(
+        err.contains("plan.csv: cannot be written: its folder")
+            && err.contains("does not exist; create it first"),
+        "{err}"
+    );
+    assert_eq!(
+        err.matches("does not exist").count(),
+        1,
+        "the cause is said once: {err}"
+    );
+}
