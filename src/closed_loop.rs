@@ -30,8 +30,9 @@ pub struct Spectrum {
 pub struct ClosedLoop {
     /// The state `x*` linearised at.
     pub state: Vec<f64>,
-    /// The time step the policy was evaluated at.
-    pub step: usize,
+    /// The time step a time-varying policy was evaluated at (none for a stationary
+    /// policy, which is the same at every step).
+    pub step: Option<usize>,
     /// The policy's input there, `π(x*)`.
     pub input: Vec<f64>,
     /// The policy's gains `∂π/∂x`, `nu × nx` row-major.
@@ -74,7 +75,7 @@ pub fn closed_loop(
     };
     Ok(ClosedLoop {
         state: state.to_vec(),
-        step: t,
+        step: policy.time_varying().then_some(t),
         plant: spectrum(plant)?,
         model: model.map(spectrum).transpose()?,
         input,

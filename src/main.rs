@@ -65,7 +65,8 @@ enum Command {
         /// Initial state as comma-separated values (default: the plant's rest state).
         #[arg(long, allow_hyphen_values = true)]
         x0: Option<String>,
-        /// Output CSV `t,<state names>` (default: standard output).
+        /// Output CSV `t,<state names>` (default: standard output); an existing file
+        /// is replaced (atomically: readers see the old file or the new one).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -232,7 +233,9 @@ enum Command {
     Plan {
         /// Experiment config with `[optimizer]`, `[cost]` and `[model]` (or `--true-model`).
         config: PathBuf,
-        /// Plan CSV (default: plan.csv); the gains go beside it (`<name>-gains.csv`).
+        /// Plan CSV (default: plan.csv in the working directory); the gains go beside
+        /// it (`<name>-gains.csv`). Existing files of these names are replaced, so a
+        /// planning loop can rerun the command (give each plan its own --out to keep it).
         #[arg(long, default_value = "plan.csv")]
         out: PathBuf,
         /// Plan on the known robot: the config's `[plant]` as a zero-variance model
@@ -270,7 +273,7 @@ enum ModelCommand {
         /// CSV: the state names, the input names, then `next_<state>` per state.
         #[arg(long)]
         data: PathBuf,
-        /// Where to write the fitted model (JSON).
+        /// Where to write the fitted model (JSON); an existing file is replaced.
         #[arg(long)]
         out: PathBuf,
     },
@@ -281,7 +284,8 @@ enum ModelCommand {
         /// CSV with the state and input columns.
         #[arg(long)]
         inputs: PathBuf,
-        /// Output CSV with `mean_<state>,var_<state>` per state (default: standard output).
+        /// Output CSV with `mean_<state>,var_<state>` per state (default: standard
+        /// output); an existing file is replaced.
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -757,9 +761,9 @@ fn apply_policy(opts: ApplyOptions) -> Result<()> {
     if let Some(c) = &r.closed_loop {
         let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(", ");
         println!(
-            "closed loop at [{}] (time step {}): input [{}], gains [{}]",
+            "closed loop at [{}]{}: input [{}], gains [{}]",
             fmt(&c.state),
-            c.step,
+            c.step.map(|t| format!(" (time step {t})")).unwrap_or_default(),
             fmt(&c.input),
             fmt(&c.gains)
         );

@@ -38,6 +38,7 @@ fn the_closed_loop_at_upright_matches_an_independent_linearisation() {
         UPRIGHT,
     ]);
     let c = &r["closed_loop"];
+    assert!(c["step"].is_null(), "the RBF policy is stationary: {c}");
     let moduli = floats(&c["plant"]["moduli"]);
     // The rapier plant against rigid-body equations: within 1e-4 (the simulation's
     // own error is below 1e-3 rad over 3 s).

@@ -267,6 +267,13 @@ pub trait Policy: std::fmt::Debug + Send + Sync {
     /// Writes the input for measured state `x` at step `t` into `u`.
     fn act(&self, x: &[f64], t: usize, u: &mut [f64]) -> Result<()>;
 
+    /// Whether the input depends on the time step `t` as well as on the state (a
+    /// time-varying controller); false by default: a stationary policy, the same at
+    /// every step, such as the RBF network.
+    fn time_varying(&self) -> bool {
+        false
+    }
+
     /// Prepares a freshly configured policy for a system (sizes, initial parameters
     /// drawn from `rng`). Called once before the first use; a no-op by default.
     fn initialize(&mut self, _spec: &SystemSpec, _rng: &mut ChaCha8Rng) -> Result<()> {

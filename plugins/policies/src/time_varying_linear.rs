@@ -174,6 +174,10 @@ impl Policy for TimeVaryingLinear {
         Ok(())
     }
 
+    fn time_varying(&self) -> bool {
+        true
+    }
+
     fn parameters(&self) -> Vec<f64> {
         self.raw_inputs.concat()
     }
