@@ -190,10 +190,7 @@ fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, mut dropout: 
             t.z[(nr + na + a) * cap + q] = s;
         }
     }
-    let mut inv_l2 = [0.0f64; 16];
-    for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
-        *v = (-2.0 * l).exp();
-    }
+    let inv_l2 = p.inv_sq_lengthscales();
     for k in 0..nu {
         t.a[k * cap..k * cap + m].fill(0.0);
     }
@@ -256,10 +253,7 @@ const LANES: usize = 8;
 #[inline(always)]
 fn backward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
     let (cap, d) = (t.cap, p.dim());
-    let mut inv_l2 = [0.0f64; 16];
-    for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
-        *v = (-2.0 * l).exp();
-    }
+    let inv_l2 = p.inv_sq_lengthscales();
     t.dz[..d * cap].fill(0.0);
     let blocked = basis / LANES * LANES;
     for i0 in (0..blocked).step_by(LANES) {
@@ -396,6 +390,15 @@ fn backward_one(
 }
 
 impl RbfParameters {
+    /// `1/ℓ_d²` per policy input (zero beyond the inputs; at most 16 of them).
+    fn inv_sq_lengthscales(&self) -> [f64; 16] {
+        let mut inv_l2 = [0.0f64; 16];
+        for (v, l) in inv_l2.iter_mut().zip(&self.log_lengthscales) {
+            *v = (-2.0 * l).exp();
+        }
+        inv_l2
+    }
+
     fn dim(&self) -> usize {
         self.raw.len() + 2 * self.angles.len()
     }
@@ -503,13 +506,7 @@ impl RbfPolicy {
         let dim = p.dim();
         let basis = phi.len();
         p.features(x, z);
-        let inv_l2: [f64; 16] = std::array::from_fn(|d| {
-            if d < dim {
-                (-2.0 * p.log_lengthscales[d]).exp()
-            } else {
-                0.0
-            }
-        });
+        let inv_l2 = p.inv_sq_lengthscales();
         for i in 0..basis {
             let c = &p.centres[i * dim..(i + 1) * dim];
             let mut d2 = 0.0;
@@ -996,10 +993,7 @@ mod tests {
         run_backward(p, 21, t, &mut blocked);
         let dz_blocked = t.dz.clone();
 
-        let mut inv_l2 = [0.0f64; 16];
-        for (v, l) in inv_l2.iter_mut().zip(&p.log_lengthscales) {
-            *v = (-2.0 * l).exp();
-        }
+        let inv_l2 = p.inv_sq_lengthscales();
         let mut one_at_a_time = start.clone();
         t.dz.fill(0.0);
         for i in 0..21 {
