@@ -3,7 +3,8 @@
 //! last parameters (the reference) when it is off; with `backtrack_ratio` it goes
 //! back to its best parameters at the first step that exceeds the ratio; with
 //! `accept_particles` it ends with its start unless its end costs less on common draws;
-//! with `common_draws` every step simulates the same particles.
+//! with `common_draws` every step simulates the same particles; with `plateau_window`
+//! it ends once the windowed mean particle cost stops falling.
 
 use ebpilco::api::observer::Silent;
 use ebpilco::api::{Cost, CostExpansion, DynamicsModel, Plant, Policy, Result, SystemSpec};
@@ -274,4 +275,67 @@ fn common_draws_make_the_particle_cost_a_function_of_the_parameters() {
     let (_, fresh) = optimize(&small(false), &initial, &model, saturating.as_ref(), &spec);
     assert_eq!(rises(&common), 0, "{:?}", common.costs);
     assert!(rises(&fresh) > 0, "{:?}", fresh.costs);
+}
+
+#[test]
+fn the_plateau_stop_ends_when_the_windowed_mean_cost_stops_falling() {
+    let (model, initial, spec, saturating) = setup();
+    let with = |window: usize, tolerance: f64, steps: usize| McPilco {
+        plateau_window: window,
+        plateau_tolerance: tolerance,
+        ..settings(0.01, steps, 0.0)
+    };
+    let (_, plain) = optimize(&with(0, 0.0, 60), &initial, &model, saturating.as_ref(), &spec);
+    let j: Vec<f64> = plain.costs.iter().map(|c| c.0).collect();
+    let mean = |c: &[f64]| c.iter().sum::<f64>() / c.len() as f64;
+    let fall = (mean(&j[0..10]) - mean(&j[10..20])) / mean(&j[0..10]);
+    assert!(fall > 0.0, "the descent must lower the windowed mean: {j:?}");
+
+    // A tolerance above the fall ends the optimisation at the end of the second
+    // window, with the costs of the run without the stop and the parameters its
+    // cost was evaluated at (those after 19 updates).
+    let (stopped, on) = optimize(
+        &with(10, 2.0 * fall, 60),
+        &initial,
+        &model,
+        saturating.as_ref(),
+        &spec,
+    );
+    assert_eq!(on.steps, 20);
+    assert_eq!(on.costs[..], plain.costs[..20]);
+    assert!(on.stop.starts_with("plateau after 20 steps"), "{}", on.stop);
+    let (replayed, _) = optimize(&with(0, 0.0, 19), &initial, &model, saturating.as_ref(), &spec);
+    assert_eq!(stopped.parameters(), replayed.parameters());
+
+    // A tolerance below the fall lets it run on: the same costs as without the stop
+    // until the first window pair whose fall is below the tolerance.
+    let (_, finer) = optimize(
+        &with(10, 0.5 * fall, 60),
+        &initial,
+        &model,
+        saturating.as_ref(),
+        &spec,
+    );
+    assert!(finer.steps > 20, "{}", finer.stop);
+    assert_eq!(finer.costs[..], plain.costs[..finer.steps]);
+    let n = finer.steps;
+    if n < 60 {
+        let (b, l) = (mean(&j[n - 20..n - 10]), mean(&j[n - 10..n]));
+        assert!(
+            b - l < 0.5 * fall * b,
+            "stopped at {n} with a fall of {}",
+            (b - l) / b
+        );
+    }
+
+    // The tolerance is a fraction of the mean cost.
+    let bad = McPilco {
+        plateau_tolerance: 1.5,
+        ..with(10, 0.0, 60)
+    };
+    let err = bad.check().unwrap_err().to_string();
+    assert!(
+        err.contains("plateau_tolerance") && err.contains("[0, 1)"),
+        "{err}"
+    );
 }

@@ -105,6 +105,19 @@ pub struct McPilco {
     /// reference): fresh draws at every step.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub common_draws: bool,
+    /// Plateau stop: every `plateau_window` steps, the mean particle cost of the last
+    /// window is compared with the mean of the window before it, and the optimisation
+    /// ends when it fell by less than `plateau_tolerance` of that earlier mean. 0
+    /// (default, the reference): only the monitoring signal and the step budget end an
+    /// optimisation. A policy pretrained on a controller starts near its optimum: most
+    /// of its gain comes in the first hundred steps, and the reference's schedule needs
+    /// at least `min_step + 2 × window` steps (604 by default) before it may stop.
+    #[serde(skip_serializing_if = "is_zero_count")]
+    pub plateau_window: usize,
+    /// Relative fall of the windowed mean particle cost below which the plateau stop
+    /// ([`McPilco::plateau_window`]) ends the optimisation, e.g. 0.005 for 0.5 %.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub plateau_tolerance: f64,
 }
 
 /// Whether a count is at its "off" value of 0 (left out of a written config).
@@ -139,6 +152,8 @@ impl Default for McPilco {
             model_noise: false,
             accept_particles: 0,
             common_draws: false,
+            plateau_window: 0,
+            plateau_tolerance: 0.0,
         }
     }
 }
@@ -222,7 +237,7 @@ const NAN_RETRIES: usize = 10;
 impl McPilco {
     /// Checks the settings; an error names the first key that breaks its rule.
     pub fn check(&self) -> Result<()> {
-        let rules: [(&str, bool, &str, String); 12] = [
+        let rules: [(&str, bool, &str, String); 13] = [
             ("particles", self.particles > 0, "≥ 1", self.particles.to_string()),
             (
                 "lr",
@@ -280,6 +295,12 @@ impl McPilco {
                 self.measurement_noise >= 0.0 && self.measurement_noise.is_finite(),
                 "a finite number ≥ 0",
                 self.measurement_noise.to_string(),
+            ),
+            (
+                "plateau_tolerance",
+                (0.0..1.0).contains(&self.plateau_tolerance),
+                "in [0, 1) (a fraction of the windowed mean cost)",
+                self.plateau_tolerance.to_string(),
             ),
         ];
         ebpilco_api::error::first_broken_rule("McPilco", &rules)
@@ -417,6 +438,19 @@ impl McPilco {
                 iteration: k,
                 value: j,
             });
+            if let Some((before, last)) = self.plateau(&report.costs) {
+                // The parameters are the ones this step's cost was evaluated at.
+                report.steps = k + 1;
+                report.stop = format!(
+                    "plateau after {} steps: mean particle cost {last:.4} over the last {} steps, {before:.4} over the {} before",
+                    k + 1,
+                    self.plateau_window,
+                    self.plateau_window
+                );
+                self.guard(policy, &best_theta, best, &mut report)?;
+                self.accept(policy, task, &start_theta, rng, &mut report)?;
+                return Ok(report);
+            }
             if self.backtrack_ratio > 0.0 && j > self.backtrack_ratio * best.0 {
                 // This step's gradient is of the worse point: drop it.
                 theta.copy_from_slice(&best_theta);
@@ -470,6 +504,20 @@ impl McPilco {
         self.guard(policy, &best_theta, best, &mut report)?;
         self.accept(policy, task, &start_theta, rng, &mut report)?;
         Ok(report)
+    }
+
+    /// The plateau test ([`McPilco::plateau_window`]) on the costs so far: at the end
+    /// of a window (and from the second one on), the means of the window before and of
+    /// the last one when the last fell by less than the tolerance; `None` otherwise.
+    fn plateau(&self, costs: &[(f64, f64)]) -> Option<(f64, f64)> {
+        let w = self.plateau_window;
+        if w == 0 || costs.len() < 2 * w || costs.len() % w != 0 {
+            return None;
+        }
+        let mean = |c: &[(f64, f64)]| c.iter().map(|c| c.0).sum::<f64>() / w as f64;
+        let n = costs.len();
+        let (before, last) = (mean(&costs[n - 2 * w..n - w]), mean(&costs[n - w..]));
+        (before - last < self.plateau_tolerance * before.abs()).then_some((before, last))
     }
 
     /// The acceptance test ([`McPilco::accept_particles`]): restores `start_theta`
