@@ -511,7 +511,7 @@ impl McPilco {
     /// the last one when the last fell by less than the tolerance; `None` otherwise.
     fn plateau(&self, costs: &[(f64, f64)]) -> Option<(f64, f64)> {
         let w = self.plateau_window;
-        if w == 0 || costs.len() < 2 * w || costs.len() % w != 0 {
+        if w == 0 || costs.len() < 2 * w || !costs.len().is_multiple_of(w) {
             return None;
         }
         let mean = |c: &[(f64, f64)]| c.iter().map(|c| c.0).sum::<f64>() / w as f64;
