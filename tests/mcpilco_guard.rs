@@ -285,7 +285,16 @@ fn the_plateau_stop_ends_when_the_windowed_mean_cost_stops_falling() {
         plateau_tolerance: tolerance,
         ..settings(0.01, steps, 0.0)
     };
-    let (_, plain) = optimize(&with(0, 0.0, 60), &initial, &model, saturating.as_ref(), &spec);
+    let run = |window: usize, tolerance: f64, steps: usize| {
+        optimize(
+            &with(window, tolerance, steps),
+            &initial,
+            &model,
+            saturating.as_ref(),
+            &spec,
+        )
+    };
+    let (_, plain) = run(0, 0.0, 60);
     let j: Vec<f64> = plain.costs.iter().map(|c| c.0).collect();
     let mean = |c: &[f64]| c.iter().sum::<f64>() / c.len() as f64;
     let fall = (mean(&j[0..10]) - mean(&j[10..20])) / mean(&j[0..10]);
@@ -294,28 +303,16 @@ fn the_plateau_stop_ends_when_the_windowed_mean_cost_stops_falling() {
     // A tolerance above the fall ends the optimisation at the end of the second
     // window, with the costs of the run without the stop and the parameters its
     // cost was evaluated at (those after 19 updates).
-    let (stopped, on) = optimize(
-        &with(10, 2.0 * fall, 60),
-        &initial,
-        &model,
-        saturating.as_ref(),
-        &spec,
-    );
+    let (stopped, on) = run(10, 2.0 * fall, 60);
     assert_eq!(on.steps, 20);
     assert_eq!(on.costs[..], plain.costs[..20]);
     assert!(on.stop.starts_with("plateau after 20 steps"), "{}", on.stop);
-    let (replayed, _) = optimize(&with(0, 0.0, 19), &initial, &model, saturating.as_ref(), &spec);
+    let (replayed, _) = run(0, 0.0, 19);
     assert_eq!(stopped.parameters(), replayed.parameters());
 
     // A tolerance below the fall lets it run on: the same costs as without the stop
     // until the first window pair whose fall is below the tolerance.
-    let (_, finer) = optimize(
-        &with(10, 0.5 * fall, 60),
-        &initial,
-        &model,
-        saturating.as_ref(),
-        &spec,
-    );
+    let (_, finer) = run(10, 0.5 * fall, 60);
     assert!(finer.steps > 20, "{}", finer.stop);
     assert_eq!(finer.costs[..], plain.costs[..finer.steps]);
     let n = finer.steps;
