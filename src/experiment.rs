@@ -161,6 +161,7 @@ impl ExperimentConfig {
             optimizer: self.optimizer.is_some(),
             cost: self.cost.is_some(),
             policy: self.policy.is_some(),
+            optimizer_squashes: self.optimizer.as_ref().is_some_and(|o| o.squashes()),
         };
         for (i, stage) in self.stages.iter_mut().enumerate() {
             let table = format!("[[stages]] #{}", i + 1);

@@ -86,6 +86,10 @@ fn check_names_the_one_broken_key() {
             "PretrainPolicy.refine: r_unsquashed: has 2 entries for 1 inputs",
         ),
         (
+            "stages.3.refine.squash=false",
+            "PretrainPolicy.refine: must squash as the experiment's [optimizer] does (its `squash` setting: true, the refinement's: false)",
+        ),
+        (
             "stages.3.relabel={copies=0,var=0.01}",
             "PretrainPolicy.relabel.copies: must be at least 1",
         ),

@@ -200,6 +200,22 @@ pub struct PretrainMetrics {
     pub refine: Option<(f64, usize)>,
 }
 
+/// The refinement starts from the experiment optimiser's raw (pre-squash) inputs, so
+/// both must squash alike: checked on load from [`Tables`] and again when the stage
+/// runs with the optimiser it is given.
+fn same_squash(refine_squashes: bool, optimizer_squashes: bool) -> Result<()> {
+    if refine_squashes == optimizer_squashes {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "PretrainPolicy.refine",
+        format!(
+            "must squash as the experiment's [optimizer] does (its `squash` setting: {optimizer_squashes}, \
+             the refinement's: {refine_squashes}): it starts from that optimiser's raw inputs"
+        ),
+    ))
+}
+
 impl TrialMetrics for PretrainMetrics {
     fn entries(&self) -> Vec<(&'static str, Option<f64>)> {
         vec![
@@ -292,12 +308,13 @@ impl Stage for PretrainPolicy {
                 "needs replan = true (it is where the replan starts)",
             ));
         }
-        if self.refine.is_some() {
+        if let Some(refiner) = &self.refine {
             tables.require(
                 "PretrainPolicy.refine",
                 &["[cost]"],
                 "the refinement minimises the experiment's planning cost",
             )?;
+            same_squash(refiner.squashes(), tables.optimizer_squashes)?;
         }
         if let Some(relabel) = &self.relabel {
             if relabel.copies == 0 {
@@ -385,13 +402,7 @@ impl Stage for PretrainPolicy {
         let refined;
         let plan = match &self.refine {
             Some(refiner) => {
-                if refiner.squashes() != optimizer.squashes() {
-                    return Err(Error::invalid(
-                        "PretrainPolicy.refine",
-                        "must squash as the experiment's [optimizer] does (its `squash` setting): \
-                         it starts from that optimiser's raw inputs",
-                    ));
-                }
+                same_squash(refiner.squashes(), optimizer.squashes())?;
                 let cost = ctx
                     .cost
                     .ok_or_else(|| Error::invalid("PretrainPolicy", "refine needs [cost] in the config"))?;

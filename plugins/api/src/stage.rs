@@ -35,6 +35,10 @@ pub struct Tables {
     pub cost: bool,
     /// `[policy]`.
     pub policy: bool,
+    /// Whether `[optimizer]` squashes its inputs ([`crate::TrajectoryOptimizer::squashes`]);
+    /// false without `[optimizer]`. A stage that continues that optimiser's raw inputs
+    /// (a refinement) must squash the same way.
+    pub optimizer_squashes: bool,
 }
 
 impl Tables {
@@ -44,6 +48,7 @@ impl Tables {
         optimizer: true,
         cost: true,
         policy: true,
+        optimizer_squashes: false,
     };
 
     /// An error naming `stage` and each of `needed` (`"[model]"`, `"[optimizer]"`,

@@ -183,6 +183,7 @@ pub fn check_stage(stage: &dyn Stage, setup: &StageSetup, trials: usize) -> Vec<
         optimizer: setup.optimizer.is_some(),
         cost: setup.cost.is_some(),
         policy: setup.shared.policy.is_some(),
+        optimizer_squashes: setup.optimizer.as_ref().is_some_and(|o| o.squashes()),
     };
     stage
         .check(tables)
