@@ -70,6 +70,10 @@ fn check_names_the_one_broken_key() {
             "IlqrExploration.decay_factor: must be in (0, 1], got 1.5",
         ),
         (
+            "stages.2.offset=nan",
+            "IlqrExploration.offset: must be a finite number, got NaN",
+        ),
+        (
             "stages.2.decay=nan",
             "IlqrExploration.decay: must be a finite number ≥ 0, got NaN",
         ),

@@ -112,6 +112,24 @@ fn ilqr_exploration_conforms() {
 }
 
 #[test]
+fn ilqr_exploration_warm_started_from_the_last_plan_conforms() {
+    let (cold_cfg, warm_cfg) = (config(), config_with(&["stages.2.warm_start=true"]));
+    let data = random_data(&cold_cfg);
+    let run = |cfg: &ExperimentConfig| {
+        check_stage(
+            stage(cfg, "IlqrExploration"),
+            &setup(cfg, data.clone(), Shared::default()),
+            2,
+        )
+    };
+    let (cold, warm) = (run(&cold_cfg), run(&warm_cfg));
+    // The first plan starts from random controls either way; the second from the
+    // first plan instead of zero controls, so it ends elsewhere.
+    assert_eq!(warm[0].rollout.inputs, cold[0].rollout.inputs);
+    assert_ne!(warm[1].rollout.inputs, cold[1].rollout.inputs);
+}
+
+#[test]
 fn policy_pretraining_conforms() {
     pretraining_conforms(config());
 }

@@ -43,8 +43,16 @@ pub struct IlqrExploration {
     pub noise: bool,
     /// Distance kept from each input bound when clipping the noisy input.
     pub clip_margin: f64,
-    /// Start the first plan from random controls (later plans start from zero).
+    /// Start the first plan from random controls (later plans start from zero, or
+    /// from the last plan with `warm_start`).
     pub random_first: bool,
+    /// Start each plan after the first from the last plan made (its raw inputs,
+    /// zero-padded or cut to this plan's length) instead of zero controls. The paper
+    /// starts from zero; where iLQR finds a swing-up only from a good start, a plan
+    /// that swung up on the previous model is the better one. False (default; left
+    /// out of a written config, so configs written before it existed still resume).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub warm_start: bool,
     /// Seconds the plan extends beyond the trial. A finite-horizon plan stops
     /// stabilising in its last steps (its gains there see only the weak terminal
     /// cost); planning past the trial's end keeps a stabilising feedback law for the
@@ -83,6 +91,7 @@ impl Default for IlqrExploration {
             noise: true,
             clip_margin: 1e-3,
             random_first: true,
+            warm_start: false,
             plan_margin: 0.5,
             until_success: false,
             progress: ExplorationState::default(),
@@ -158,6 +167,12 @@ impl Stage for IlqrExploration {
                     self.decay.to_string(),
                 ),
                 (
+                    "offset",
+                    self.offset.is_finite(),
+                    "a finite number",
+                    self.offset.to_string(),
+                ),
+                (
                     "noise_fraction",
                     non_negative(self.noise_fraction),
                     "a finite number ≥ 0",
@@ -199,8 +214,8 @@ impl Stage for IlqrExploration {
         let start = Instant::now();
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
         let plan_steps = ctx.steps + (self.plan_margin / spec.dt).round() as usize;
-        let initial: Option<Vec<Vec<f64>>> =
-            (self.progress.plans_made == 0 && self.random_first).then(|| {
+        let initial: Option<Vec<Vec<f64>>> = if self.progress.plans_made == 0 {
+            self.random_first.then(|| {
                 (0..plan_steps)
                     .map(|_| {
                         bounds
@@ -209,7 +224,16 @@ impl Stage for IlqrExploration {
                             .collect()
                     })
                     .collect()
-            });
+            })
+        } else if self.warm_start {
+            ctx.shared.last_plan.as_ref().map(|last| {
+                let mut v = last.raw_inputs.clone();
+                v.resize(plan_steps, vec![0.0; bounds.len()]);
+                v
+            })
+        } else {
+            None
+        };
         let plan = optimizer.optimize(
             &*model,
             cost,
