@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// Each trial: fit the model on all data; plan with iLQR on it from the initial-state
 /// mean (the first plan from random controls, later ones from zero controls, as the
-/// paper); roll the plan out on the plant with feedback compensation
+/// paper, or from the last plan with `warm_start`); roll the plan out on the plant with feedback compensation
 /// `g = v*_t + K_t(x̂ − x*_t)`, `ŝ = s(g)`, and variance-adaptive noise: with
 /// `σ²_tot` the model's total predicted variance at `(x̂, ŝ)`,
 /// `σ² = σ²_tot + exp(−a (σ²_tot − b))`, `ũ_i ~ N(ŝ_i, (f h_i)² σ²)` clipped to the
