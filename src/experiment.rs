@@ -156,13 +156,12 @@ impl ExperimentConfig {
                 ),
             ));
         }
-        let tables = ebpilco_api::Tables {
-            model: self.model.is_some(),
-            optimizer: self.optimizer.is_some(),
-            cost: self.cost.is_some(),
-            policy: self.policy.is_some(),
-            optimizer_squashes: self.optimizer.as_ref().is_some_and(|o| o.squashes()),
-        };
+        let tables = ebpilco_api::Tables::of(
+            self.model.is_some(),
+            self.optimizer.as_deref(),
+            self.cost.is_some(),
+            self.policy.is_some(),
+        );
         for (i, stage) in self.stages.iter_mut().enumerate() {
             let table = format!("[[stages]] #{}", i + 1);
             stage

@@ -226,11 +226,10 @@ impl Stage for IlqrExploration {
                     .collect()
             })
         } else if self.warm_start {
-            ctx.shared.last_plan.as_ref().map(|last| {
-                let mut v = last.raw_inputs.clone();
-                v.resize(plan_steps, vec![0.0; bounds.len()]);
-                v
-            })
+            ctx.shared
+                .last_plan
+                .as_ref()
+                .map(|last| last.warm_start(plan_steps, bounds.len()))
         } else {
             None
         };

@@ -373,12 +373,9 @@ impl Stage for PretrainPolicy {
                 Some(margin) => ctx.steps + (margin / ctx.spec.dt).round() as usize,
                 None => plan.steps(),
             };
-            let start_inputs = self.replan_from_last.then(|| {
-                let nu = ctx.spec.input_dim();
-                let mut v = plan.raw_inputs.clone();
-                v.resize(steps, vec![0.0; nu]);
-                v
-            });
+            let start_inputs = self
+                .replan_from_last
+                .then(|| plan.warm_start(steps, ctx.spec.input_dim()));
             replanned = optimizer.optimize(
                 &*model,
                 cost,

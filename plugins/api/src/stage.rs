@@ -42,6 +42,23 @@ pub struct Tables {
 }
 
 impl Tables {
+    /// The tables of an experiment with these optional ones present (`optimizer_squashes`
+    /// derived from the optimiser).
+    pub fn of(
+        model: bool,
+        optimizer: Option<&dyn crate::TrajectoryOptimizer>,
+        cost: bool,
+        policy: bool,
+    ) -> Tables {
+        Tables {
+            model,
+            optimizer: optimizer.is_some(),
+            cost,
+            policy,
+            optimizer_squashes: optimizer.is_some_and(|o| o.squashes()),
+        }
+    }
+
     /// Every table present.
     pub const ALL: Tables = Tables {
         model: true,

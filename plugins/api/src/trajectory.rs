@@ -44,6 +44,14 @@ impl Plan {
         self.cost_history.len().saturating_sub(1)
     }
 
+    /// The plan's raw inputs as the start of a plan of `steps` steps (`nu` inputs
+    /// each): cut to `steps`, or padded with zero controls.
+    pub fn warm_start(&self, steps: usize, nu: usize) -> Vec<Vec<f64>> {
+        let mut v = self.raw_inputs.clone();
+        v.resize(steps, vec![0.0; nu]);
+        v
+    }
+
     /// The final total cost.
     pub fn cost(&self) -> f64 {
         self.cost_history.last().copied().unwrap_or(f64::NAN)

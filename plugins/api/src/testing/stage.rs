@@ -178,13 +178,12 @@ fn check_rollout(r: &Rollout, spec: &crate::SystemSpec, steps: usize, trial: usi
 /// own assertions.
 pub fn check_stage(stage: &dyn Stage, setup: &StageSetup, trials: usize) -> Vec<TrialOutput> {
     let spec = setup.plant.spec();
-    let tables = Tables {
-        model: setup.model.is_some(),
-        optimizer: setup.optimizer.is_some(),
-        cost: setup.cost.is_some(),
-        policy: setup.shared.policy.is_some(),
-        optimizer_squashes: setup.optimizer.as_ref().is_some_and(|o| o.squashes()),
-    };
+    let tables = Tables::of(
+        setup.model.is_some(),
+        setup.optimizer,
+        setup.cost.is_some(),
+        setup.shared.policy.is_some(),
+    );
     stage
         .check(tables)
         .unwrap_or_else(|e| panic!("{stage:?} rejects the setup's tables {tables:?}: {e}"));
