@@ -11,9 +11,10 @@ use serde::{Deserialize, Serialize};
 
 /// Each trial: fit the model on all data; plan with iLQR on it from the initial-state
 /// mean (the first plan from random controls, later ones from zero controls, as the
-/// paper, or from the last plan with `warm_start`); roll the plan out on the plant with feedback compensation
-/// `g = v*_t + K_t(x̂ − x*_t)`, `ŝ = s(g)`, and variance-adaptive noise: with
-/// `σ²_tot` the model's total predicted variance at `(x̂, ŝ)`,
+/// paper, or from the last plan with `warm_start`); roll the plan out on the plant
+/// with feedback compensation `g = v*_t + K_t(x̂ − x*_t)`, `ŝ = s(g)`, and
+/// variance-adaptive noise: with `σ²_tot` the model's total predicted variance at
+/// `(x̂, ŝ)`,
 /// `σ² = σ²_tot + exp(−a (σ²_tot − b))`, `ũ_i ~ N(ŝ_i, (f h_i)² σ²)` clipped to the
 /// bounds less `clip_margin`, where `h_i` is input `i`'s half-range
 /// `(upper − lower)/2` and `f` is `noise_fraction`. The noise is thus stated relative
