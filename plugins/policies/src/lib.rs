@@ -8,6 +8,7 @@
 
 pub mod pretrain;
 mod rbf;
+mod rbf_batch;
 mod time_varying_linear;
 
 pub use rbf::{RbfParameters, RbfPolicy};

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use ebpilco_api::fastexp::exp_nonpositive;
 
 use crate::pretrain::{BayesianObjective, design_matrix, least_squares_weights};
+use crate::rbf_batch::{DropoutDraws, RbfTape, run_backward, run_forward};
 
 /// The largest `|u − c|/h` a demonstrated input is unsquashed from: `atanh` of an
 /// input on (or within round-off of) a bound is unbounded, and one saturated iLQR
@@ -104,294 +105,9 @@ impl TryFrom<RbfPolicyFields> for RbfPolicy {
     }
 }
 
-/// Buffers of one batched evaluation. Particle-minor layouts (`row × cap`) so the
-/// loops over particles are contiguous and vectorise.
-#[derive(Debug)]
-struct RbfTape {
-    cap: usize,
-    m: usize,
-    /// States, `cap × nx` row-major.
-    x: Vec<f64>,
-    /// Policy inputs, `D × cap`.
-    z: Vec<f64>,
-    /// Activations times their dropout factors (0 or 1/(1−p); 1 without dropout),
-    /// `basis × cap`: all the backward pass needs of them.
-    dm: Vec<f64>,
-    /// Sums before squashing, `nu × cap`.
-    a: Vec<f64>,
-    /// `∂u/∂a`, `nu × cap`.
-    slope: Vec<f64>,
-    /// `∂L/∂a`, `nu × cap`.
-    da: Vec<f64>,
-    /// `∂L/∂z`, `D × cap`.
-    dz: Vec<f64>,
-    /// Per-particle scratch.
-    work: Vec<f64>,
-    /// One basis function's dropout factors, `cap`.
-    mask: Vec<f64>,
-    /// The random words they come from, `⌈cap/2⌉`.
-    draws: Vec<u64>,
-    /// `∂L/∂(d²)` of one block of basis functions, `LANES × cap`.
-    block: Vec<f64>,
-}
-
-/// Where a batch's dropout factors come from: per basis function, one 64-bit word of
-/// `rng` per pair of particles; a particle keeps the basis function (factor `keep`)
-/// when its 32-bit half of the word is at or above `threshold`, else drops it (0).
-struct DropoutDraws<'a> {
-    rng: &'a mut ChaCha8Rng,
-    keep: f64,
-    threshold: u64,
-}
-
-ebpilco_api::simd_kernel! {
-    /// Runs [`forward_batch`] compiled for the CPU's widest vectors (`ebpilco_api::simd`).
-    fn run_forward(p: &RbfParameters, basis: usize, t: &mut RbfTape, dropout: Option<DropoutDraws<'_>>) {
-        forward_batch(p, basis, t, dropout)
-    }
-}
-
-ebpilco_api::simd_kernel! {
-    /// Runs [`backward_batch`] compiled for the CPU's widest vectors.
-    fn run_backward(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
-        backward_batch(p, basis, t, d_theta)
-    }
-}
-
-/// The dropout factors of `m` particles from `⌈m/2⌉` random words (see
-/// [`DropoutDraws`]): particle `2j` by the low half of word `j`, `2j + 1` by the high
-/// half. Branch-free: a quarter of the particles drop, which no branch predicts.
-#[inline(always)]
-fn masks_from_draws(draws: &[u64], mask: &mut [f64], keep: f64, threshold: u64) {
-    let factor = |half: u64| if half >= threshold { keep } else { 0.0 };
-    let mut pairs = mask.chunks_exact_mut(2);
-    for (pair, &r) in pairs.by_ref().zip(draws) {
-        pair[0] = factor(r & 0xffff_ffff);
-        pair[1] = factor(r >> 32);
-    }
-    if let [last] = pairs.into_remainder() {
-        *last = factor(draws[draws.len() - 1] & 0xffff_ffff);
-    }
-}
-
-/// Features, masked activations and pre-squash sums of the `t.m` particles in `t.x`.
-#[inline(always)]
-fn forward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, mut dropout: Option<DropoutDraws<'_>>) {
-    let (m, cap, nx, d, nu) = (t.m, t.cap, p.nx, p.dim(), p.bounds.len());
-    let (nr, na) = (p.raw.len(), p.angles.len());
-    for q in 0..m {
-        let xq = &t.x[q * nx..(q + 1) * nx];
-        for (dd, &i) in p.raw.iter().enumerate() {
-            t.z[dd * cap + q] = xq[i];
-        }
-        for (a, &i) in p.angles.iter().enumerate() {
-            let (s, c) = xq[i].sin_cos();
-            t.z[(nr + a) * cap + q] = c;
-            t.z[(nr + na + a) * cap + q] = s;
-        }
-    }
-    let inv_l2 = p.inv_sq_lengthscales();
-    for k in 0..nu {
-        t.a[k * cap..k * cap + m].fill(0.0);
-    }
-    let mask = &mut t.mask[..m];
-    if dropout.is_none() {
-        mask.fill(1.0);
-    }
-    for i in 0..basis {
-        let d2 = &mut t.work[..m];
-        d2.fill(0.0);
-        for dd in 0..d {
-            let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
-            for (acc, &z) in d2.iter_mut().zip(&t.z[dd * cap..dd * cap + m]) {
-                let diff = z - c;
-                *acc += diff * diff * s;
-            }
-        }
-        let phi = d2;
-        for f in phi.iter_mut() {
-            *f = exp_nonpositive(-*f);
-        }
-        if let Some(DropoutDraws { rng, keep, threshold }) = &mut dropout {
-            // Basis function by basis function, as the draws are defined.
-            let draws = &mut t.draws[..m.div_ceil(2)];
-            rng.fill(draws);
-            masks_from_draws(draws, mask, *keep, *threshold);
-        }
-        for k in 0..nu {
-            let w = p.weights[k * basis + i];
-            for ((a, &f), &mk) in t.a[k * cap..k * cap + m]
-                .iter_mut()
-                .zip(phi.iter())
-                .zip(mask.iter())
-            {
-                *a += w * mk * f;
-            }
-        }
-        for ((v, &f), &mk) in t.dm[i * cap..i * cap + m]
-            .iter_mut()
-            .zip(phi.iter())
-            .zip(mask.iter())
-        {
-            *v = mk * f;
-        }
-    }
-}
-
-/// Basis functions whose sums over particles [`backward_batch`] runs side by side,
-/// one per vector lane (eight `f64`: one AVX-512 register, two AVX2 ones).
-const LANES: usize = 8;
-
-/// Reverse mode of [`forward_batch`] from `t.da`: adds into `d_theta` and writes `t.dz`.
-///
-/// The parameter gradients are sums over particles; summed one basis function at a
-/// time, each is a chain of dependent additions that leaves the vector units idle.
-/// Blocks of [`LANES`] basis functions run those chains side by side instead, each
-/// lane adding in particle order, and the remaining basis functions go one at a time:
-/// every sum adds the same terms in the same order either way, so the result is the
-/// same to the last bit (tested).
-#[inline(always)]
-fn backward_batch(p: &RbfParameters, basis: usize, t: &mut RbfTape, d_theta: &mut [f64]) {
-    let (cap, d) = (t.cap, p.dim());
-    let inv_l2 = p.inv_sq_lengthscales();
-    t.dz[..d * cap].fill(0.0);
-    let blocked = basis / LANES * LANES;
-    for i0 in (0..blocked).step_by(LANES) {
-        backward_block(p, basis, i0, &inv_l2, t, d_theta);
-    }
-    for i in blocked..basis {
-        backward_one(p, basis, i, &inv_l2, t, d_theta);
-    }
-}
-
-/// The gradient terms of basis functions `i0 .. i0 + LANES`: what is per particle
-/// runs one basis function at a time (contiguous, vectorised across particles), the
-/// sums over particles one basis function per lane.
-#[inline(always)]
-fn backward_block(
-    p: &RbfParameters,
-    basis: usize,
-    i0: usize,
-    inv_l2: &[f64; 16],
-    t: &mut RbfTape,
-    d_theta: &mut [f64],
-) {
-    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
-    let (d_logl, rest) = d_theta.split_at_mut(d);
-    let (d_c, d_w) = rest.split_at_mut(basis * d);
-    let mut centres = [[0.0; LANES]; 16];
-    for (l, i) in (i0..i0 + LANES).enumerate() {
-        for (dd, row) in centres.iter_mut().enumerate().take(d) {
-            row[l] = p.centres[i * d + dd];
-        }
-    }
-    let hs = &mut t.block[..LANES * cap];
-    for (l, i) in (i0..i0 + LANES).enumerate() {
-        let dm = &t.dm[i * cap..i * cap + m];
-        // h = ∂L/∂(d²_i) = −(Σ_k ∂L/∂a_k w_ki) · mask · φ
-        let h = &mut hs[l * cap..l * cap + m];
-        h.fill(0.0);
-        for k in 0..nu {
-            let w = p.weights[k * basis + i];
-            for ((h, &da), &dm) in h.iter_mut().zip(&t.da[k * cap..k * cap + m]).zip(dm.iter()) {
-                *h -= da * w * dm;
-            }
-        }
-        // ∂L/∂z sums over the basis functions: in order, as one at a time would.
-        for dd in 0..d {
-            let (c, s) = (centres[dd][l], inv_l2[dd]);
-            let (z, dz) = (&t.z[dd * cap..dd * cap + m], &mut t.dz[dd * cap..dd * cap + m]);
-            for ((dz, &z), &h) in dz.iter_mut().zip(z).zip(h.iter()) {
-                let diff = z - c;
-                *dz += 2.0 * h * diff * s;
-            }
-        }
-    }
-    let (hs, dms) = (lane_rows(hs, cap, m), lane_rows(&t.dm[i0 * cap..], cap, m));
-    for k in 0..nu {
-        let da = &t.da[k * cap..k * cap + m];
-        let mut dw = [0.0; LANES];
-        for (q, &da) in da.iter().enumerate() {
-            for l in 0..LANES {
-                dw[l] += da * dms[l][q];
-            }
-        }
-        for (l, v) in dw.iter().enumerate() {
-            d_w[k * basis + i0 + l] += v;
-        }
-    }
-    let (mut sum_e, mut sum_e_diff) = ([[0.0; LANES]; 16], [[0.0; LANES]; 16]);
-    for q in 0..m {
-        let h: [f64; LANES] = std::array::from_fn(|l| hs[l][q]);
-        for dd in 0..d {
-            let (z, s) = (t.z[dd * cap + q], inv_l2[dd]);
-            for l in 0..LANES {
-                let diff = z - centres[dd][l];
-                let e = 2.0 * h[l] * diff * s;
-                sum_e[dd][l] += e;
-                sum_e_diff[dd][l] += e * diff;
-            }
-        }
-    }
-    for (l, i) in (i0..i0 + LANES).enumerate() {
-        for dd in 0..d {
-            d_c[i * d + dd] -= sum_e[dd][l];
-            d_logl[dd] -= sum_e_diff[dd][l];
-        }
-    }
-}
-
-/// The first `m` entries of each of the [`LANES`] rows of length `cap` in `rows`.
-#[inline(always)]
-fn lane_rows(rows: &[f64], cap: usize, m: usize) -> [&[f64]; LANES] {
-    std::array::from_fn(|l| &rows[l * cap..l * cap + m])
-}
-
-/// The gradient terms of basis function `i` alone.
-#[inline(always)]
-fn backward_one(
-    p: &RbfParameters,
-    basis: usize,
-    i: usize,
-    inv_l2: &[f64; 16],
-    t: &mut RbfTape,
-    d_theta: &mut [f64],
-) {
-    let (m, cap, d, nu) = (t.m, t.cap, p.dim(), p.bounds.len());
-    let (d_logl, rest) = d_theta.split_at_mut(d);
-    let (d_c, d_w) = rest.split_at_mut(basis * d);
-    let dm = &t.dm[i * cap..i * cap + m];
-    let h = &mut t.work[..m];
-    h.fill(0.0);
-    for k in 0..nu {
-        let w = p.weights[k * basis + i];
-        let da = &t.da[k * cap..k * cap + m];
-        let mut dw = 0.0;
-        for q in 0..m {
-            dw += da[q] * dm[q];
-            h[q] -= da[q] * w * dm[q];
-        }
-        d_w[k * basis + i] += dw;
-    }
-    for dd in 0..d {
-        let (c, s) = (p.centres[i * d + dd], inv_l2[dd]);
-        let (z, dz) = (&t.z[dd * cap..dd * cap + m], &mut t.dz[dd * cap..dd * cap + m]);
-        let (mut sum_e, mut sum_e_diff) = (0.0, 0.0);
-        for q in 0..m {
-            let diff = z[q] - c;
-            let e = 2.0 * h[q] * diff * s;
-            dz[q] += e;
-            sum_e += e;
-            sum_e_diff += e * diff;
-        }
-        d_c[i * d + dd] -= sum_e;
-        d_logl[dd] -= sum_e_diff;
-    }
-}
-
 impl RbfParameters {
     /// `1/ℓ_d²` per policy input (zero beyond the inputs; at most 16 of them).
-    fn inv_sq_lengthscales(&self) -> [f64; 16] {
+    pub(crate) fn inv_sq_lengthscales(&self) -> [f64; 16] {
         let mut inv_l2 = [0.0f64; 16];
         for (v, l) in inv_l2.iter_mut().zip(&self.log_lengthscales) {
             *v = (-2.0 * l).exp();
@@ -399,7 +115,7 @@ impl RbfParameters {
         inv_l2
     }
 
-    fn dim(&self) -> usize {
+    pub(crate) fn dim(&self) -> usize {
         self.raw.len() + 2 * self.angles.len()
     }
 
@@ -435,7 +151,7 @@ impl RbfParameters {
         Ok(())
     }
 
-    fn features(&self, x: &[f64], z: &mut [f64]) {
+    pub(crate) fn features(&self, x: &[f64], z: &mut [f64]) {
         let (nr, na) = (self.raw.len(), self.angles.len());
         for (d, &i) in self.raw.iter().enumerate() {
             z[d] = x[i];
@@ -663,21 +379,7 @@ impl Policy for RbfPolicy {
     fn new_tape(&self, particles: usize) -> Result<Tape> {
         let p = self.params()?;
         let (b, d, nu) = (self.basis, p.dim(), p.bounds.len());
-        Ok(Box::new(RbfTape {
-            cap: particles,
-            m: 0,
-            x: vec![0.0; particles * p.nx],
-            z: vec![0.0; particles * d],
-            dm: vec![0.0; particles * b],
-            a: vec![0.0; particles * nu],
-            slope: vec![0.0; particles * nu],
-            da: vec![0.0; particles * nu],
-            dz: vec![0.0; particles * d],
-            work: vec![0.0; particles],
-            mask: vec![1.0; particles],
-            draws: vec![0; particles.div_ceil(2)],
-            block: vec![0.0; LANES * particles],
-        }))
+        Ok(Box::new(RbfTape::new(particles, p.nx, d, b, nu)))
     }
 
     fn act_batch(
@@ -694,14 +396,14 @@ impl Policy for RbfPolicy {
             .ok_or_else(|| Error::invalid("RbfPolicy", "foreign tape"))?;
         let (nx, nu, b) = (p.nx, p.bounds.len(), self.basis);
         let m = x.len() / nx;
-        if x.len() != m * nx || u.len() != m * nu || m > t.cap {
+        if x.len() != m * nx || u.len() != m * nu || m > t.particles {
             return Err(Error::invalid(
                 "RbfPolicy::act_batch",
                 format!(
                     "{} states and {} inputs for a tape of {}",
                     x.len(),
                     u.len(),
-                    t.cap
+                    t.particles
                 ),
             ));
         }
@@ -925,6 +627,7 @@ mod tests {
             let mut tape = policy.new_tape(m).unwrap();
             policy.act_batch(&x, 0, None, &mut tape, &mut u).unwrap();
             let phi = tape.downcast_mut::<RbfTape>().unwrap().dm.clone();
+            let at = |i: usize, q: usize| RbfTape::activation(5, i, q);
             let mut masks = ChaCha8Rng::seed_from_u64(4);
             let dropout = Some(Dropout {
                 p: 0.25,
@@ -943,65 +646,14 @@ mod tests {
                     }
                 }
                 kept += expected.iter().filter(|&&v| v > 0.0).count();
-                for (v, f) in expected.iter_mut().zip(&phi[i * m..(i + 1) * m]) {
-                    *v *= f;
+                for (q, v) in expected.iter_mut().enumerate() {
+                    *v *= phi[at(i, q)];
                 }
-                assert_eq!(
-                    &t.dm[i * m..(i + 1) * m],
-                    &expected[..],
-                    "basis {i}, {m} particles"
-                );
+                let masked: Vec<f64> = (0..m).map(|q| t.dm[at(i, q)]).collect();
+                assert_eq!(masked, expected, "basis {i}, {m} particles");
             }
             assert!((0.6..0.9).contains(&(kept as f64 / (5 * m) as f64)));
             assert_eq!(masks.next_u64(), reference.next_u64(), "the same number of draws");
         }
-    }
-
-    #[test]
-    fn blocked_backward_equals_one_basis_function_at_a_time_to_the_bit() {
-        // 21 basis functions: two blocks of LANES and five alone; 37 particles.
-        let mut policy = RbfPolicy {
-            basis: 21,
-            learned: None,
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        policy.initialize(&spec(), &mut rng).unwrap();
-        let mut theta = policy.parameters();
-        for v in &mut theta[..5] {
-            *v = 0.5;
-        }
-        policy.set_parameters(&theta).unwrap();
-        let m = 37;
-        let x: Vec<f64> = (0..m * 4).map(|_| rng.random_range(-2.0..2.0)).collect();
-        let mut u = vec![0.0; m * 2];
-        let mut tape = policy.new_tape(m).unwrap();
-        let mut masks = ChaCha8Rng::seed_from_u64(8);
-        let dropout = Some(Dropout {
-            p: 0.25,
-            rng: &mut masks,
-        });
-        policy.act_batch(&x, 0, dropout, &mut tape, &mut u).unwrap();
-        let t = tape.downcast_mut::<RbfTape>().unwrap();
-        for v in &mut t.da[..] {
-            *v = rng.random_range(-1.0..1.0);
-        }
-        let p = policy.learned.as_ref().unwrap();
-        let n = theta.len();
-        let start: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
-
-        let mut blocked = start.clone();
-        run_backward(p, 21, t, &mut blocked);
-        let dz_blocked = t.dz.clone();
-
-        let inv_l2 = p.inv_sq_lengthscales();
-        let mut one_at_a_time = start.clone();
-        t.dz.fill(0.0);
-        for i in 0..21 {
-            backward_one(p, 21, i, &inv_l2, t, &mut one_at_a_time);
-        }
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&blocked), bits(&one_at_a_time), "parameter gradient");
-        assert_eq!(bits(&dz_blocked), bits(&t.dz), "input gradient");
-        assert!(blocked.iter().zip(&start).filter(|(a, b)| a != b).count() > n / 2);
     }
 }
