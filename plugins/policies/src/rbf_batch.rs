@@ -53,7 +53,8 @@ pub(crate) struct RbfTape {
     work: Vec<f64>,
     /// One basis function's activations, particle by particle.
     gathered: Vec<f64>,
-    /// One basis function's dropout words, `⌈particles/2⌉`.
+    /// The dropout words of a batch, `basis × cap/2` (the first `⌈m/2⌉` of each row
+    /// drawn).
     draws: Vec<u64>,
     /// Centres of each whole tile of basis functions, lane per basis function:
     /// `tiles × D`.
@@ -82,7 +83,7 @@ impl RbfTape {
             dz: vec![0.0; cap * d],
             work: vec![0.0; cap],
             gathered: vec![0.0; cap],
-            draws: vec![0; particles.div_ceil(2)],
+            draws: vec![0; basis * cap / 2],
             centres_by_lane: vec![[0.0; LANES]; tiles * d],
             sums: vec![[0.0; LANES]; tiles * (nu + 2 * d)],
         }
@@ -151,33 +152,15 @@ ebpilco_api::simd_kernel! {
     }
 }
 
-/// The dropout factors of basis function `i` at `m` particles from `⌈m/2⌉` random
-/// words (see [`DropoutDraws`]), written where its activations go in `dm`: particle
-/// `2j` by the low half of word `j`, `2j + 1` by the high half. Branch-free: a quarter
-/// of the particles drop, which no branch predicts.
+/// The dropout factors of one tile's particles from its [`LANES`]/2 random words (see
+/// [`DropoutDraws`]): lane `2j` by the low half of word `j`, `2j + 1` by the high half.
+/// Branch-free: a quarter of the particles drop, which no branch predicts.
 #[inline(always)]
-fn masks_from_draws(
-    draws: &[u64],
-    dm: &mut [f64],
-    basis: usize,
-    i: usize,
-    m: usize,
-    keep: f64,
-    threshold: u64,
-) {
-    let factor = |half: u64| if half >= threshold { keep } else { 0.0 };
-    // Particle q's half of its word: the low 32 bits for even q, the high for odd.
-    let half = |q: usize| (draws[q / 2] >> (32 * (q % 2))) & 0xffff_ffff;
-    // Whole tiles: four words for eight lanes, so the compare and select vectorise.
-    let whole = m / LANES;
-    for tile in 0..whole {
-        let halves: [u64; LANES] = std::array::from_fn(|l| half(tile * LANES + l));
-        let at = RbfTape::activation(basis, i, tile * LANES);
-        dm[at..at + LANES].copy_from_slice(&halves.map(factor));
-    }
-    for q in whole * LANES..m {
-        dm[RbfTape::activation(basis, i, q)] = factor(half(q));
-    }
+fn mask_lanes(words: &[u64], keep: f64, threshold: u64) -> Lanes {
+    std::array::from_fn(|l| {
+        let half = (words[l / 2] >> (32 * (l % 2))) & 0xffff_ffff;
+        if half >= threshold { keep } else { 0.0 }
+    })
 }
 
 /// The [`LANES`] values of `row` from `start`.
@@ -201,9 +184,8 @@ fn inv_sq_lengthscales<const D: usize>(p: &RbfParameters) -> [f64; D] {
 
 /// Features, masked activations and pre-squash sums of the `t.m` particles in `t.x`.
 ///
-/// The dropout factors are drawn first, basis function by basis function as
-/// [`DropoutDraws`] defines them, into `t.dm`; the tiles then multiply them by the
-/// activations in place.
+/// The dropout words are drawn first, basis function by basis function as
+/// [`DropoutDraws`] defines them, into `t.draws`; each tile turns its own into factors.
 #[inline(always)]
 fn forward_batch<const D: usize>(
     p: &RbfParameters,
@@ -211,7 +193,7 @@ fn forward_batch<const D: usize>(
     t: &mut RbfTape,
     dropout: Option<DropoutDraws<'_>>,
 ) {
-    let (m, cap, nx, nu) = (t.m, t.cap, p.nx, p.bounds.len());
+    let (m, cap, nx) = (t.m, t.cap, p.nx);
     let (nr, na) = (p.raw.len(), p.angles.len());
     for q in 0..m {
         let xq = &t.x[q * nx..(q + 1) * nx];
@@ -224,56 +206,107 @@ fn forward_batch<const D: usize>(
             t.z[(nr + na + a) * cap + q] = s;
         }
     }
-    let masked = dropout.is_some();
-    if let Some(DropoutDraws { rng, keep, threshold }) = dropout {
-        for i in 0..basis {
-            let draws = &mut t.draws[..m.div_ceil(2)];
-            rng.fill(draws);
-            masks_from_draws(draws, &mut t.dm, basis, i, m, keep, threshold);
+    let words = cap / 2;
+    let masked = dropout.as_ref().map(|d| (d.keep, d.threshold));
+    if let Some(DropoutDraws { rng, .. }) = dropout {
+        for row in t.draws.chunks_exact_mut(words).take(basis) {
+            rng.fill(&mut row[..m.div_ceil(2)]);
         }
     }
     let s = inv_sq_lengthscales::<D>(p);
-    let RbfTape { z, dm, a, .. } = t;
-    for q0 in (0..m).step_by(LANES) {
-        let zq: [Lanes; D] = std::array::from_fn(|dd| lanes(z, dd * cap + q0));
+    let RbfTape { z, dm, a, draws, .. } = t;
+    let tiles = ForwardTiles {
+        p,
+        basis,
+        cap,
+        words,
+        masked,
+        s,
+    };
+    // Two tiles at a time: their independent chains (squared distance, exponential)
+    // interleave and keep the vector units busy.
+    let mut q0 = 0;
+    while q0 + LANES < m {
+        tiles.run::<2>(q0, z, dm, a, draws);
+        q0 += 2 * LANES;
+    }
+    if q0 < m {
+        tiles.run::<1>(q0, z, dm, a, draws);
+    }
+}
+
+/// What [`forward_batch`]'s tiles share.
+struct ForwardTiles<'a, const D: usize> {
+    p: &'a RbfParameters,
+    basis: usize,
+    cap: usize,
+    /// Dropout words per basis function in `t.draws`.
+    words: usize,
+    /// `(keep, threshold)` of [`DropoutDraws`], if dropout is on.
+    masked: Option<(f64, u64)>,
+    s: [f64; D],
+}
+
+impl<const D: usize> ForwardTiles<'_, D> {
+    /// The `T` tiles of particles from `q0`.
+    #[inline(always)]
+    fn run<const T: usize>(&self, q0: usize, z: &[f64], dm: &mut [f64], a: &mut [f64], draws: &[u64]) {
+        let (p, basis, cap, s) = (self.p, self.basis, self.cap, &self.s);
+        let nu = p.bounds.len();
+        let zq: [[Lanes; D]; T] =
+            std::array::from_fn(|t| std::array::from_fn(|dd| lanes(z, dd * cap + q0 + t * LANES)));
         for k in 0..nu {
-            a[k * cap + q0..k * cap + q0 + LANES].fill(0.0);
+            a[k * cap + q0..k * cap + q0 + T * LANES].fill(0.0);
         }
         for i in 0..basis {
             let c = &p.centres[i * D..(i + 1) * D];
-            let mut d2 = [0.0; LANES];
+            let mut d2 = [[0.0; LANES]; T];
             for dd in 0..D {
-                for (acc, &zl) in d2.iter_mut().zip(&zq[dd]) {
-                    let diff = zl - c[dd];
-                    *acc += diff * diff * s[dd];
+                for (d2, zq) in d2.iter_mut().zip(&zq) {
+                    for (acc, &zl) in d2.iter_mut().zip(&zq[dd]) {
+                        let diff = zl - c[dd];
+                        *acc += diff * diff * s[dd];
+                    }
                 }
             }
-            let phi: Lanes = std::array::from_fn(|l| exp_nonpositive(-d2[l]));
-            let at = RbfTape::activation(basis, i, q0);
+            let phi: [Lanes; T] =
+                std::array::from_fn(|t| std::array::from_fn(|l| exp_nonpositive(-d2[t][l])));
             // Local copies throughout: the compiler vectorises a tile's lanes only when
             // it can see that no store overlaps a load.
-            let mk = if masked { lanes(dm, at) } else { [1.0; LANES] };
+            let mk: [Lanes; T] = std::array::from_fn(|t| match self.masked {
+                Some((keep, threshold)) => {
+                    let start = i * self.words + (q0 + t * LANES) / 2;
+                    mask_lanes(&draws[start..start + LANES / 2], keep, threshold)
+                }
+                None => [1.0; LANES],
+            });
             for k in 0..nu {
                 let w = p.weights[k * basis + i];
-                let mut ak = lanes(a, k * cap + q0);
-                if masked {
-                    for ((a, &mk), &f) in ak.iter_mut().zip(&mk).zip(&phi) {
-                        *a += w * mk * f;
+                for t in 0..T {
+                    let at = k * cap + q0 + t * LANES;
+                    let mut ak = lanes(a, at);
+                    if self.masked.is_some() {
+                        for ((a, &mk), &f) in ak.iter_mut().zip(&mk[t]).zip(&phi[t]) {
+                            *a += w * mk * f;
+                        }
+                    } else {
+                        // `w · 1 · φ` without dropout, which is `w · φ` to the bit.
+                        for (a, &f) in ak.iter_mut().zip(&phi[t]) {
+                            *a += w * f;
+                        }
                     }
-                } else {
-                    // `w · 1 · φ` without dropout, which is `w · φ` to the bit.
-                    for (a, &f) in ak.iter_mut().zip(&phi) {
-                        *a += w * f;
-                    }
+                    a[at..at + LANES].copy_from_slice(&ak);
                 }
-                a[k * cap + q0..k * cap + q0 + LANES].copy_from_slice(&ak);
             }
-            let v: Lanes = if masked {
-                std::array::from_fn(|l| mk[l] * phi[l])
-            } else {
-                phi
-            };
-            dm[at..at + LANES].copy_from_slice(&v);
+            for t in 0..T {
+                let v: Lanes = if self.masked.is_some() {
+                    std::array::from_fn(|l| mk[t][l] * phi[t][l])
+                } else {
+                    phi[t]
+                };
+                let at = RbfTape::activation(basis, i, q0 + t * LANES);
+                dm[at..at + LANES].copy_from_slice(&v);
+            }
         }
     }
 }
