@@ -2,8 +2,10 @@
 //! caller, human table first and one JSON object per case for scripts.
 
 mod fit;
+mod policy;
 
 pub use fit::{FitBenchRow, fit_report};
+pub use policy::{PolicyBenchRow, policy_report};
 
 use std::time::Instant;
 

@@ -350,6 +350,25 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// The RBF policy's batched passes alone (forward without and with dropout,
+    /// backward) over the time steps of one MC-PILCO step of the cart-pole, a tape per
+    /// time step.
+    Policy {
+        /// Basis-function counts.
+        #[arg(long, value_delimiter = ',', default_values_t = [200usize])]
+        basis: Vec<usize>,
+        /// Particles per time step.
+        #[arg(long, default_value_t = 400)]
+        particles: usize,
+        /// Time steps (one tape each).
+        #[arg(long, default_value_t = 60)]
+        steps: usize,
+        #[command(flatten)]
+        simd: SimdArg,
+        /// Timed repeats per case.
+        #[arg(long, default_value_t = 11)]
+        repeats: usize,
+    },
     /// GP prediction (+ backward) per time step for the cart-pole speed-integration
     /// model on synthetic cart-pole data, and its fit time.
     Gp {
@@ -487,6 +506,19 @@ fn run(cli: Cli) -> Result<()> {
                 &simd.levels(),
                 repeats,
             )?;
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Policy {
+            basis,
+            particles,
+            steps,
+            simd,
+            repeats,
+        }) => {
+            if particles == 0 || steps == 0 || repeats == 0 || basis.contains(&0) {
+                bail!("--basis, --particles, --steps and --repeats must be positive");
+            }
+            bench::policy_report(&basis, particles, steps, &simd.levels(), repeats)?;
             Ok(())
         }
         Command::Bench(BenchCommand::Fit {

@@ -144,3 +144,43 @@ fn simd_levels_are_timed_side_by_side_and_checked_against_the_cpu() {
         assert!(err.contains("this CPU supports at most"), "{err}");
     }
 }
+
+#[test]
+fn the_policy_bench_has_a_row_per_basis_count_and_level() {
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "policy",
+        "--basis",
+        "8,21",
+        "--particles",
+        "37",
+        "--steps",
+        "3",
+        "--repeats",
+        "1",
+        "--simd",
+        "scalar",
+    ]));
+    let rows = rows(&out);
+    let cases: Vec<(u64, &str)> = rows
+        .iter()
+        .map(|r| (r["basis"].as_u64().unwrap(), r["simd"].as_str().unwrap()))
+        .collect();
+    assert_eq!(cases, [(8, "scalar"), (21, "scalar")], "{out}");
+    for r in &rows {
+        assert_eq!(
+            (r["particles"].as_u64(), r["steps"].as_u64()),
+            (Some(37), Some(3))
+        );
+        for key in [
+            "forward_s",
+            "forward_dropout_s",
+            "backward_s",
+            "forward_ns_per_tile",
+        ] {
+            assert!(r[key].as_f64().unwrap() > 0.0, "{key}: {r}");
+        }
+    }
+    let err = stderr(&ebpilco(&["bench", "policy", "--particles", "0"]));
+    assert!(err.contains("must be positive"), "{err}");
+}
