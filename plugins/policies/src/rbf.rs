@@ -452,12 +452,12 @@ impl Policy for RbfPolicy {
         run_backward(p, b, t, d_theta);
         let (nr, na) = (p.raw.len(), p.angles.len());
         for q in 0..m {
-            let xq = &t.x[q * nx..(q + 1) * nx];
             for (dd, &i) in p.raw.iter().enumerate() {
                 d_x[q * nx + i] += t.dz[dd * cap + q];
             }
             for (a, &i) in p.angles.iter().enumerate() {
-                let (s, c) = xq[i].sin_cos();
+                // The forward pass's (cos, sin) of the angle, from the tape.
+                let (c, s) = (t.z[(nr + a) * cap + q], t.z[(nr + na + a) * cap + q]);
                 d_x[q * nx + i] += -s * t.dz[(nr + a) * cap + q] + c * t.dz[(nr + na + a) * cap + q];
             }
         }
