@@ -1,14 +1,15 @@
 //! The RBF network's batched passes: features, activations and pre-squash sums of a
 //! batch of particles, and their reverse mode, over a tape the two share.
 //!
-//! Both passes run over tiles of [`LANES`] particles × [`LANES`] basis functions,
-//! with the tile in registers: what is per particle (a squared distance, an
-//! activation, `∂L/∂z`) is computed one lane per particle, and the parameter
-//! gradients — sums over particles — one lane per basis function after an in-register
-//! transpose, so each sum is a chain of additions in particle order that runs beside
-//! seven others. Every value is the same expression, added in the same order, as one
-//! basis function and one particle at a time would compute it: the results are the
-//! same to the last bit (tested against such loops), at every SIMD level.
+//! Both passes run over tiles of [`LANES`] particles held in registers: what is per
+//! particle (a squared distance, an activation, `∂L/∂z`) is computed one lane per
+//! particle, and the backward pass's parameter gradients — sums over particles — one
+//! lane per basis function, after an in-register transpose of each [`LANES`] ×
+//! [`LANES`] tile of particles and basis functions, so each sum is a chain of
+//! additions in particle order that runs beside seven others. Every value is the same
+//! expression, added in the same order, as one basis function and one particle at a
+//! time would compute it: the results are the same to the last bit (tested against
+//! such loops), at every SIMD level.
 
 use ebpilco_api::fastexp::exp_nonpositive;
 use rand::RngExt;
@@ -88,9 +89,7 @@ impl RbfTape {
             sums: vec![[0.0; LANES]; tiles * (nu + 2 * d)],
         }
     }
-}
 
-impl RbfTape {
     /// Where the activation of basis function `i` (of `basis`) at particle `q` is in
     /// [`RbfTape::dm`].
     #[inline(always)]
