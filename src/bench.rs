@@ -3,9 +3,11 @@
 
 mod fit;
 mod policy;
+mod pretrain;
 
 pub use fit::{FitBenchRow, fit_report};
 pub use policy::{PolicyBenchRow, policy_report};
+pub use pretrain::{PretrainBenchRow, pretrain_report};
 
 use std::time::Instant;
 

@@ -369,6 +369,22 @@ enum BenchCommand {
         #[arg(long, default_value_t = 11)]
         repeats: usize,
     },
+    /// One evaluation of the Bayesian pretraining objective (value and gradient, what
+    /// each L-BFGS iteration of `PretrainPolicy` costs) on synthetic cart-pole-sized
+    /// demonstrations, and its two dense kernels beside nalgebra's.
+    Pretrain {
+        /// Demonstrated points (the cart-pole's ten 3 s trajectories: 600).
+        #[arg(long, value_delimiter = ',', default_values_t = [600usize])]
+        points: Vec<usize>,
+        /// Basis-function counts.
+        #[arg(long, value_delimiter = ',', default_values_t = [200usize])]
+        basis: Vec<usize>,
+        #[command(flatten)]
+        simd: SimdArg,
+        /// Timed repeats per case.
+        #[arg(long, default_value_t = 11)]
+        repeats: usize,
+    },
     /// GP prediction (+ backward) per time step for the cart-pole speed-integration
     /// model on synthetic cart-pole data, and its fit time.
     Gp {
@@ -519,6 +535,18 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("--basis, --particles, --steps and --repeats must be positive");
             }
             bench::policy_report(&basis, particles, steps, &simd.levels(), repeats)?;
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Pretrain {
+            points,
+            basis,
+            simd,
+            repeats,
+        }) => {
+            if repeats == 0 || points.contains(&0) || basis.contains(&0) {
+                bail!("--points, --basis and --repeats must be positive");
+            }
+            bench::pretrain_report(&points, &basis, &simd.levels(), repeats)?;
             Ok(())
         }
         Command::Bench(BenchCommand::Fit {

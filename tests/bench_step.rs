@@ -184,3 +184,44 @@ fn the_policy_bench_has_a_row_per_basis_count_and_level() {
     let err = stderr(&ebpilco(&["bench", "policy", "--particles", "0"]));
     assert!(err.contains("must be positive"), "{err}");
 }
+
+#[test]
+fn the_pretrain_bench_has_a_row_per_size_and_level() {
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "pretrain",
+        "--points",
+        "40,61",
+        "--basis",
+        "9",
+        "--repeats",
+        "1",
+        "--simd",
+        "scalar",
+    ]));
+    let rows = rows(&out);
+    let cases: Vec<(u64, u64, &str)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r["points"].as_u64().unwrap(),
+                r["basis"].as_u64().unwrap(),
+                r["simd"].as_str().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(cases, [(40, 9, "scalar"), (61, 9, "scalar")], "{out}");
+    for r in &rows {
+        for key in [
+            "evaluation_s",
+            "gram_s",
+            "gram_nalgebra_s",
+            "inverse_s",
+            "inverse_nalgebra_s",
+        ] {
+            assert!(r[key].as_f64().unwrap() > 0.0, "{key}: {r}");
+        }
+    }
+    let err = stderr(&ebpilco(&["bench", "pretrain", "--basis", "0"]));
+    assert!(err.contains("must be positive"), "{err}");
+}

@@ -7,6 +7,7 @@
 #![warn(missing_docs)]
 
 pub mod pretrain;
+pub mod pretrain_kernels;
 mod rbf;
 mod rbf_batch;
 mod time_varying_linear;

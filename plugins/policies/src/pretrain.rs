@@ -161,7 +161,7 @@ impl BayesianObjective {
         let (centres, per_input) = rest.split_at(m * d);
         grad.fill(0.0);
         let phi = design_matrix(&self.z, centres, log_l);
-        let gram = phi.tr_mul(&phi);
+        let gram = crate::pretrain_kernels::gram(&phi);
         let mut d_phi = DMatrix::<f64>::zeros(n, m);
         let (mut total, mut mus) = (0.0, Vec::new());
         for k in 0..self.targets.len() {
@@ -211,7 +211,7 @@ impl BayesianObjective {
             b[(i, i)] += 1.0;
         }
         let chol = b.cholesky()?;
-        let b_inv = chol.inverse();
+        let b_inv = crate::pretrain_kernels::cholesky_inverse(chol.l_dirty());
         let logdet_b: f64 = 2.0 * chol.l_dirty().diagonal().iter().map(|v| v.ln()).sum::<f64>();
         // diag(B̃⁻¹ Q), without forming the product.
         let b_inv_q: Vec<f64> = (0..m)
