@@ -41,6 +41,8 @@ pub struct Posterior {
     pub jitter: f64,
     dim: usize,
     scaled: Vec<f64>,
+    /// `scaled` transposed (`D × N`): one query's distances run along training points.
+    scaled_t: Vec<f64>,
     inv_ls: Vec<f64>,
     alpha: Vec<f64>,
     gamma_inv: Mat<f64>,
@@ -123,6 +125,8 @@ pub struct Scratch {
     /// Latent variance per particle before clamping at 0.
     raw_var: Vec<f64>,
     w: Vec<f64>,
+    /// One query's squared distances to every training point (`N`).
+    row: Vec<f64>,
     rs: Vec<f64>,
     acc: Vec<f64>,
     poly: Option<PolyScratch>,
@@ -181,6 +185,7 @@ impl Posterior {
                 b2,
             }
         });
+        let scaled_t = (0..dim * n).map(|i| scaled[(i % n) * dim + i / n]).collect();
         Ok(Posterior {
             hyper,
             z,
@@ -188,6 +193,7 @@ impl Posterior {
             jitter,
             dim,
             scaled,
+            scaled_t,
             inv_ls,
             alpha,
             gamma_inv,
@@ -217,6 +223,7 @@ impl Posterior {
             mean: vec![0.0; cap],
             raw_var: vec![0.0; cap],
             w: vec![0.0; cap],
+            row: vec![0.0; n],
             rs: vec![0.0; cap],
             acc: vec![0.0; d * cap],
             poly: self.poly.as_ref().map(|_| PolyScratch {
@@ -247,22 +254,10 @@ impl Posterior {
                 s.zq[k * cap + p] = feat[k * cap + p] * self.inv_ls[k];
             }
         }
-        // K*: column j holds k(query_p, z_j) for every particle p (contiguous in p).
-        for j in 0..n {
-            let zj = &self.scaled[j * d..(j + 1) * d];
-            let d2 = &mut s.w[..m];
-            d2.fill(0.0);
-            for k in 0..d {
-                let (q, c) = (&s.zq[k * cap..k * cap + m], zj[k]);
-                for (acc, &qv) in d2.iter_mut().zip(q) {
-                    let diff = qv - c;
-                    *acc += diff * diff;
-                }
-            }
-            let col = &mut s.k[j * cap..j * cap + m];
-            for (kv, &dv) in col.iter_mut().zip(d2.iter()) {
-                *kv = self.signal_var * exp_nonpositive(-dv);
-            }
+        if m == 1 {
+            self.cross_covariances_one(s);
+        } else {
+            self.cross_covariances(m, s);
         }
         // With a polynomial part, K* is the sum in `kt` and `s.k` keeps the SE part.
         if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
@@ -296,6 +291,49 @@ impl Posterior {
         }
     }
 
+    /// `K*` for the `m` scaled queries in `s.zq`: column `j` holds `k(query_p, z_j)`
+    /// for every particle `p` (contiguous in `p`).
+    #[inline(always)]
+    fn cross_covariances(&self, m: usize, s: &mut Scratch) {
+        let (n, d, cap) = (self.len(), self.dim, s.cap);
+        for j in 0..n {
+            let zj = &self.scaled[j * d..(j + 1) * d];
+            let d2 = &mut s.w[..m];
+            d2.fill(0.0);
+            for k in 0..d {
+                let (q, c) = (&s.zq[k * cap..k * cap + m], zj[k]);
+                for (acc, &qv) in d2.iter_mut().zip(q) {
+                    let diff = qv - c;
+                    *acc += diff * diff;
+                }
+            }
+            let col = &mut s.k[j * cap..j * cap + m];
+            for (kv, &dv) in col.iter_mut().zip(d2.iter()) {
+                *kv = self.signal_var * exp_nonpositive(-dv);
+            }
+        }
+    }
+
+    /// [`Self::cross_covariances`] for one query (iLQR's linearisations and rollouts):
+    /// the same operations per `K*_j`, vectorised along the training points instead of
+    /// the particles, so the result is the same to the bit.
+    #[inline(always)]
+    fn cross_covariances_one(&self, s: &mut Scratch) {
+        let (n, d, cap) = (self.len(), self.dim, s.cap);
+        let d2 = &mut s.row[..n];
+        d2.fill(0.0);
+        for k in 0..d {
+            let (qv, zk) = (s.zq[k * cap], &self.scaled_t[k * n..(k + 1) * n]);
+            for (acc, &c) in d2.iter_mut().zip(zk) {
+                let diff = qv - c;
+                *acc += diff * diff;
+            }
+        }
+        for (j, &dv) in d2.iter().enumerate() {
+            s.k[j * cap] = self.signal_var * exp_nonpositive(-dv);
+        }
+    }
+
     /// The latent variance of particle `p` of the last prediction, clamped at 0
     /// (round-off can make it slightly negative at training inputs).
     pub fn variance(&self, s: &Scratch, p: usize) -> f64 {
@@ -315,11 +353,38 @@ impl Posterior {
         for p in 0..m {
             s.w[p] = if s.raw_var[p] > 0.0 { g_var[p] } else { 0.0 };
         }
+        s.rs[..m].fill(0.0);
+        s.acc[..d * cap].fill(0.0);
+        if m == 1 {
+            self.backward_sums_one(g_mean, s);
+        } else {
+            self.backward_sums(g_mean, m, s);
+        }
+        let rs = &s.rs;
+        let acc = &s.acc;
+        for k in 0..d {
+            let scale = -2.0 * self.inv_ls[k];
+            for p in 0..m {
+                d_feat[k * cap + p] += scale * (s.zq[k * cap + p] * rs[p] - acc[k * cap + p]);
+            }
+        }
+        if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
+            let upstream = Upstream {
+                mean: g_mean,
+                var: &s.w[..m],
+            };
+            let shape = Shape { m, cap, n, d };
+            pc.backward(upstream, &self.alpha, &s.a, shape, ps, d_feat);
+        }
+    }
+    /// The sums of the backward pass over training points, into `s.rs` (`Σ_j w_pj`)
+    /// and `s.acc` (`Σ_j w_pj z_jk`), with `w_pj = ∂L/∂K*_pj · K*_pj` and
+    /// `∂L/∂K*_pj = g_mean_p α_j − 2 g_var_p (K*Γ⁻¹)_pj` (`g_var` in `s.w`); `s.rs` and
+    /// `s.acc` start at zero.
+    #[inline(always)]
+    fn backward_sums(&self, g_mean: &[f64], m: usize, s: &mut Scratch) {
+        let (n, d, cap) = (self.len(), self.dim, s.cap);
         let (gv, rs, acc) = (&s.w[..m], &mut s.rs[..m], &mut s.acc);
-        rs.fill(0.0);
-        acc[..d * cap].fill(0.0);
-        // ∂L/∂K*_pj = g_mean_p α_j − 2 g_var_p (K*Γ⁻¹)_pj; times K*_pj it is the weight
-        // of (q_p − z_j) in the derivative of the exponent.
         let mut col = [0.0f64; 64];
         for j in 0..n {
             let (kc, ac, alpha) = (
@@ -344,20 +409,24 @@ impl Posterior {
                 }
             }
         }
-        for k in 0..d {
-            let scale = -2.0 * self.inv_ls[k];
-            for p in 0..m {
-                d_feat[k * cap + p] += scale * (s.zq[k * cap + p] * rs[p] - acc[k * cap + p]);
+    }
+
+    /// [`Self::backward_sums`] for one query: the same sums in the same
+    /// (training-point) order, without the particle blocks around them.
+    #[inline(always)]
+    fn backward_sums_one(&self, g_mean: &[f64], s: &mut Scratch) {
+        let (n, d, cap) = (self.len(), self.dim, s.cap);
+        let (gm, g) = (g_mean[0], s.w[0]);
+        let mut r = s.rs[0];
+        for j in 0..n {
+            let w = (gm * self.alpha[j] - 2.0 * g * s.a[j * cap]) * s.k[j * cap];
+            r += w;
+            let zj = &self.scaled[j * d..(j + 1) * d];
+            for (k, &c) in zj.iter().enumerate() {
+                s.acc[k * cap] += w * c;
             }
         }
-        if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {
-            let upstream = Upstream {
-                mean: g_mean,
-                var: &s.w[..m],
-            };
-            let shape = Shape { m, cap, n, d };
-            pc.backward(upstream, &self.alpha, &s.a, shape, ps, d_feat);
-        }
+        s.rs[0] = r;
     }
 }
 
@@ -507,4 +576,56 @@ impl PolyCache {
 
 fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ebpilco_api::simd::{self, SimdLevel};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// One query's path (iLQR's) computes `K*` and the backward sums with the same
+    /// operations as the particle-batched path: bit for bit, at every vector width,
+    /// for training-set sizes below, at and above a vector's length, in buffers of one
+    /// row and of several.
+    #[test]
+    fn the_one_query_path_equals_the_batched_loops_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for (n, d, cap) in [(1, 2, 1), (7, 3, 1), (8, 5, 1), (61, 6, 1), (37, 4, 3)] {
+            let z: Vec<f64> = (0..n * d).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let y: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let hyper = SeArd {
+                lengthscales: (0..d).map(|_| rng.random_range(0.5..2.0)).collect(),
+                signal_std: 1.3,
+                noise_std: 0.1,
+                polynomial: None,
+            };
+            let post = Posterior::new(hyper, z, y, "test").expect("well posed");
+            let feat: Vec<f64> = (0..d * cap).map(|_| rng.random_range(-2.0..2.0)).collect();
+            let (g_mean, g_var) = ([0.7, 0.0, 0.0], [-0.4, 0.0, 0.0]);
+            for level in SimdLevel::ALL.into_iter().filter(|&l| l <= simd::detected()) {
+                simd::set_max_level(level);
+                let mut s = post.scratch(cap);
+                post.predict(&feat, 1, &mut s);
+                let mut d_feat = vec![0.0; d * cap];
+                post.backward(&g_mean, &g_var, 1, &mut s, &mut d_feat);
+
+                let mut r = post.scratch(cap);
+                r.zq.clone_from(&s.zq);
+                post.cross_covariances(1, &mut r);
+                assert_eq!(bits(&s.k), bits(&r.k), "K*, n {n}, d {d}, cap {cap} at {level}");
+                r.a.clone_from(&s.a);
+                r.w[0] = if s.raw_var[0] > 0.0 { g_var[0] } else { 0.0 };
+                post.backward_sums(&g_mean, 1, &mut r);
+                assert_eq!(bits(&s.rs[..1]), bits(&r.rs[..1]), "Σ w at {level}");
+                assert_eq!(bits(&s.acc), bits(&r.acc), "Σ w z at {level}");
+            }
+            simd::set_max_level(SimdLevel::Avx512);
+        }
+    }
 }
