@@ -50,11 +50,17 @@ ebpilco_api::simd_kernel! {
 #[inline(always)]
 fn gram_impl(phi: &[f64], n: usize, m: usize, out: &mut [f64]) {
     let col = |i: usize| &phi[i * n..(i + 1) * n];
+    // Without wide registers four entries' 32 partial sums spill: one entry per pass.
+    let block = if ebpilco_api::simd::active() == ebpilco_api::simd::SimdLevel::Scalar {
+        1
+    } else {
+        GRAM_BLOCK
+    };
     for i in 0..m {
         let a = col(i);
         let mut j = i;
         while j < m {
-            let width = GRAM_BLOCK.min(m - j);
+            let width = block.min(m - j);
             let mut dots = [0.0; GRAM_BLOCK];
             if width == GRAM_BLOCK {
                 dots = dot_block(a, std::array::from_fn(|c| col(j + c)));
