@@ -360,12 +360,10 @@ impl Posterior {
         } else {
             self.backward_sums(g_mean, m, s);
         }
-        let rs = &s.rs;
-        let acc = &s.acc;
         for k in 0..d {
             let scale = -2.0 * self.inv_ls[k];
             for p in 0..m {
-                d_feat[k * cap + p] += scale * (s.zq[k * cap + p] * rs[p] - acc[k * cap + p]);
+                d_feat[k * cap + p] += scale * (s.zq[k * cap + p] * s.rs[p] - s.acc[k * cap + p]);
             }
         }
         if let (Some(pc), Some(ps)) = (&self.poly, &mut s.poly) {

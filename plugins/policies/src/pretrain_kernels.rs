@@ -80,7 +80,7 @@ fn gram_impl(phi: &[f64], n: usize, m: usize, out: &mut [f64]) {
 
 /// nalgebra's dot product of `a` with each of `bs`: partial sums `s_l` over the
 /// elements `8t + l` of the whole blocks of eight, then
-/// `((((0 + (s0 + s4)) + (s1 + s5)) + (s2 + s6)) + (s3 + s7))` and the remaining
+/// [`combine_partial_sums`], and the remaining
 /// elements added one by one.
 #[inline(always)]
 fn dot_block<const B: usize>(a: &[f64], bs: [&[f64]; B]) -> [f64; B] {
@@ -99,17 +99,24 @@ fn dot_block<const B: usize>(a: &[f64], bs: [&[f64]; B]) -> [f64; B] {
         t += 8;
     }
     std::array::from_fn(|c| {
-        let s = &acc[c];
-        let mut res = 0.0;
-        res += s[0] + s[4];
-        res += s[1] + s[5];
-        res += s[2] + s[6];
-        res += s[3] + s[7];
+        let mut res = combine_partial_sums(&acc[c]);
         for k in whole..n {
             res += a[k] * bs[c][k];
         }
         res
     })
+}
+
+/// nalgebra's combination of a dot product's eight partial sums `s_l`:
+/// `(((0 + (s0 + s4)) + (s1 + s5)) + (s2 + s6)) + (s3 + s7)`.
+#[inline(always)]
+fn combine_partial_sums(s: &[f64; 8]) -> f64 {
+    let mut res = 0.0;
+    res += s[0] + s[4];
+    res += s[1] + s[5];
+    res += s[2] + s[6];
+    res += s[3] + s[7];
+    res
 }
 
 /// `(L Lᴴ)⁻¹` from the lower triangle of `l` (the factor as nalgebra's
@@ -192,11 +199,7 @@ fn dot_lanes(a: &[f64], x: &[[f64; RHS_LANES]]) -> [f64; RHS_LANES] {
         t += 8;
     }
     std::array::from_fn(|c| {
-        let mut res = 0.0;
-        res += acc[0][c] + acc[4][c];
-        res += acc[1][c] + acc[5][c];
-        res += acc[2][c] + acc[6][c];
-        res += acc[3][c] + acc[7][c];
+        let mut res = combine_partial_sums(&std::array::from_fn(|l| acc[l][c]));
         for k in whole..n {
             res += a[k] * x[k][c];
         }
