@@ -643,21 +643,32 @@ fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
     let exe = tmp.path().join("ebpilco-copy");
     std::fs::copy(env!("CARGO_BIN_EXE_ebpilco"), &exe).unwrap();
     let out = tmp.path().join("out");
-    let repeat = Command::new(&exe)
-        .args([
-            "repeat",
-            s(&cfg),
-            "--seeds",
-            "1..=2",
-            "--jobs",
-            "1",
-            "--out",
-            s(&out),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    // A process another test forks while the copy's file is open for writing holds that
+    // descriptor until it execs, and the copy cannot be executed meanwhile (ETXTBSY):
+    // retry for a while instead of failing on the other test's timing.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let repeat = loop {
+        let spawned = Command::new(&exe)
+            .args([
+                "repeat",
+                s(&cfg),
+                "--seeds",
+                "1..=2",
+                "--jobs",
+                "1",
+                "--out",
+                s(&out),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn();
+        match spawned {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy && Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            other => break other.unwrap(),
+        }
+    };
     // As soon as seed 1 has started, replace the file by one that cannot run a seed.
     let deadline = Instant::now() + Duration::from_secs(60);
     while !out.join("short/seed1/log.txt").exists() {
