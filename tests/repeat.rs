@@ -646,7 +646,7 @@ fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
     // A process another test forks while the copy's file is open for writing holds that
     // descriptor until it execs, and the copy cannot be executed meanwhile (ETXTBSY):
     // retry for a while instead of failing on the other test's timing.
-    let deadline = Instant::now() + Duration::from_secs(30);
+    let spawn_deadline = Instant::now() + Duration::from_secs(30);
     let repeat = loop {
         let spawned = Command::new(&exe)
             .args([
@@ -663,7 +663,9 @@ fn replacing_the_binary_mid_repeat_does_not_change_later_seeds() {
             .stderr(Stdio::piped())
             .spawn();
         match spawned {
-            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy && Instant::now() < deadline => {
+            Err(e)
+                if e.kind() == std::io::ErrorKind::ExecutableFileBusy && Instant::now() < spawn_deadline =>
+            {
                 std::thread::sleep(Duration::from_millis(10));
             }
             other => break other.unwrap(),
