@@ -151,6 +151,11 @@ enum Command {
         /// figures of these seeds only). Default: every seed.
         #[arg(long)]
         models: Option<String>,
+        /// Each seed's log.txt gets a line every N iterations of each solver (GP fit,
+        /// iLQR, MC-PILCO steps) and every phase message, as `run --log-every N`, so a
+        /// long trial shows its progress; 0: only the trial table.
+        #[arg(long, value_name = "N", default_value_t = 100)]
+        log_every: usize,
         #[command(flatten)]
         compose: ComposeArgs,
     },
@@ -664,6 +669,7 @@ fn run(cli: Cli) -> Result<()> {
             name,
             keep,
             models,
+            log_every,
             compose,
         } => {
             if models.is_some() && keep != Keep::Final {
@@ -682,6 +688,7 @@ fn run(cli: Cli) -> Result<()> {
                 threads_per_run,
                 out,
                 shard: shard.as_deref().map(Shard::parse).transpose()?,
+                log_every: (log_every > 0).then_some(log_every),
             };
             repeat(&opts)
         }

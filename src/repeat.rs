@@ -54,6 +54,8 @@ pub struct RepeatOptions {
     /// With [`Keep::Final`], the seeds whose final `model.json` is kept (`None`:
     /// every seed's).
     pub model_seeds: Option<Vec<u64>>,
+    /// Each child's `--log-every` (`None`: the child logs only its trial table).
+    pub log_every: Option<usize>,
 }
 
 /// What a finished seed's folder keeps.
@@ -327,6 +329,9 @@ fn run_child(exe: &Path, job: &Job, opts: &RepeatOptions) -> Outcome {
         // Always --resume: the folder holds this seed's log.txt already, and a folder
         // without a complete trial (a seed killed in its first) starts fresh.
         cmd.arg("--resume");
+        if let Some(every) = opts.log_every {
+            cmd.arg("--log-every").arg(every.to_string());
+        }
         if let Some(plant) = &opts.overrides.plant {
             cmd.arg("--plant").arg(plant);
         }

@@ -75,6 +75,15 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         );
         assert!(one.join(format!("short/seed{seed}/log.txt")).is_file());
     }
+    // By default each seed's log shows its trials' phases and its solvers' progress
+    // (`run --log-every 100`), so a long trial can be told from a hung one.
+    let log1 = std::fs::read_to_string(one.join("short/seed1/log.txt")).unwrap();
+    assert!(log1.contains("--log-every\" \"100"), "{log1}");
+    assert!(log1.contains("trial 3 of 3: IlqrExploration"), "{log1}");
+    assert!(
+        log1.contains("lbfgs GP") && log1.contains("iteration 0 "),
+        "{log1}"
+    );
 
     // Seed 3 (shard 1) was interrupted after one trial: the shard continues it.
     let partial = sharded.join("short/seed3");
@@ -108,9 +117,17 @@ fn shards_and_aggregate_give_the_summary_of_one_repeat() {
         "2/2",
         "--out",
         s(&sharded),
+        "--log-every",
+        "0",
     ]));
     let log = std::fs::read_to_string(partial.join("log.txt")).unwrap();
     assert!(log.contains("--resume"), "{log}");
+    // `--log-every 0`: the seed's log holds only the command and the trial table.
+    let log2 = std::fs::read_to_string(sharded.join("short/seed2/log.txt")).unwrap();
+    assert!(
+        !log2.contains("--log-every") && !log2.contains("iteration"),
+        "{log2}"
+    );
     let md = ok(&ebpilco(&["aggregate", s(&sharded)]));
     assert!(md.contains("seeds 1, 2, 3."), "{md}");
     let (x, y) = (
