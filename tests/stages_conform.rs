@@ -130,6 +130,37 @@ fn ilqr_exploration_warm_started_from_the_last_plan_conforms() {
 }
 
 #[test]
+fn ilqr_exploration_with_random_restarts_conforms_and_follows_the_cheapest_plan() {
+    let (one_cfg, restart_cfg) = (config(), config_with(&["stages.2.restarts=3"]));
+    let data = random_data(&one_cfg);
+    let run = |cfg: &ExperimentConfig| {
+        check_stage(
+            stage(cfg, "IlqrExploration"),
+            &setup(cfg, data.clone(), Shared::default()),
+            2,
+        )
+    };
+    let (one, restarted) = (run(&one_cfg), run(&restart_cfg));
+    let detail = |outs: &[ebpilco::api::TrialOutput], k: usize, key: &str| outs[k].details.get(key);
+    // The first trial's usual start (random controls drawn first) and model are the
+    // same in both runs: the plan followed is that plan (start 0, the same cost to
+    // the bit) or a restart's strictly cheaper one.
+    let (usual, best) = (
+        detail(&one, 0, "plan_cost").unwrap(),
+        detail(&restarted, 0, "plan_cost").unwrap(),
+    );
+    let start = detail(&restarted, 0, "plan_start").unwrap();
+    assert!((0.0..=3.0).contains(&start), "{start}");
+    if start == 0.0 {
+        assert_eq!(best, usual);
+    } else {
+        assert!(best < usual, "{best} vs {usual}");
+    }
+    assert!(detail(&restarted, 1, "plan_start").is_some());
+    assert!(detail(&one, 0, "plan_start").is_none());
+}
+
+#[test]
 fn policy_pretraining_conforms() {
     pretraining_conforms(config());
 }

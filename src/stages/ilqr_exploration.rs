@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Details, Error, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput};
+use ebpilco_api::{
+    Bounds, Details, Error, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
+};
 use ebpilco_policies::TimeVaryingLinear;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -54,6 +56,15 @@ pub struct IlqrExploration {
     /// out of a written config, so configs written before it existed still resume).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub warm_start: bool,
+    /// Further plans per trial, each started from random controls (uniform in the
+    /// input bounds, as the first plan), beside the plan from the usual start; the
+    /// trial follows the plan with the lowest cost on the model. iLQR is a local
+    /// method: on a swing-up with several local minima (the double cart-pole's
+    /// "stay hanging" plan) a random start can reach a basin the zero start does not.
+    /// Each restart costs one more plan. 0 (default, the paper; left out of a written
+    /// config, so configs written before it existed still resume).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub restarts: usize,
     /// Seconds the plan extends beyond the trial. A finite-horizon plan stops
     /// stabilising in its last steps (its gains there see only the weak terminal
     /// cost); planning past the trial's end keeps a stabilising feedback law for the
@@ -93,6 +104,7 @@ impl Default for IlqrExploration {
             clip_margin: 1e-3,
             random_first: true,
             warm_start: false,
+            restarts: 0,
             plan_margin: 0.5,
             until_success: false,
             progress: ExplorationState::default(),
@@ -113,6 +125,9 @@ pub struct IlqrTrialMetrics {
     pub mean_noise_std: f64,
     /// The noise decay `a` the trial used.
     pub noise_decay: f64,
+    /// With `restarts`: which start gave the plan followed (0: the usual start,
+    /// `k`: the k-th random restart).
+    pub plan_start: Option<usize>,
 }
 
 impl TrialMetrics for IlqrTrialMetrics {
@@ -123,6 +138,7 @@ impl TrialMetrics for IlqrTrialMetrics {
             ("mean_model_variance", Some(self.mean_model_variance)),
             ("mean_noise_std", Some(self.mean_noise_std)),
             ("noise_decay", Some(self.noise_decay)),
+            ("plan_start", self.plan_start.map(|k| k as f64)),
         ]
     }
 
@@ -133,6 +149,7 @@ impl TrialMetrics for IlqrTrialMetrics {
             mean_model_variance: d.get("mean_model_variance")?,
             mean_noise_std: d.get("mean_noise_std")?,
             noise_decay: d.get("noise_decay")?,
+            plan_start: d.get("plan_start").map(|k| k as usize),
         })
     }
 }
@@ -216,16 +233,8 @@ impl Stage for IlqrExploration {
         let x_mean = ctx.rollout.mean(&ctx.plant.rest_state());
         let plan_steps = ctx.steps + (self.plan_margin / spec.dt).round() as usize;
         let initial: Option<Vec<Vec<f64>>> = if self.progress.plans_made == 0 {
-            self.random_first.then(|| {
-                (0..plan_steps)
-                    .map(|_| {
-                        bounds
-                            .iter()
-                            .map(|b| ctx.rng.random_range(b.lower..b.upper))
-                            .collect()
-                    })
-                    .collect()
-            })
+            self.random_first
+                .then(|| random_controls(ctx.rng, plan_steps, bounds))
         } else if self.warm_start {
             ctx.shared
                 .last_plan
@@ -234,7 +243,7 @@ impl Stage for IlqrExploration {
         } else {
             None
         };
-        let plan = optimizer.optimize(
+        let mut plan = optimizer.optimize(
             &*model,
             cost,
             &x_mean,
@@ -242,6 +251,18 @@ impl Stage for IlqrExploration {
             initial.as_deref(),
             ctx.observer,
         )?;
+        let mut plan_start = (self.restarts > 0).then_some(0);
+        for restart in 1..=self.restarts {
+            let start = random_controls(ctx.rng, plan_steps, bounds);
+            let candidate =
+                optimizer.optimize(&*model, cost, &x_mean, plan_steps, Some(&start), ctx.observer)?;
+            // Strictly lower: a tie keeps the earlier start, so the result does not
+            // depend on floating-point noise between equal plans.
+            if candidate.cost() < plan.cost() {
+                plan = candidate;
+                plan_start = Some(restart);
+            }
+        }
         let optimize_seconds = start.elapsed().as_secs_f64();
         let policy = TimeVaryingLinear::from_plan(&plan, bounds, optimizer.squashes())?;
 
@@ -300,6 +321,7 @@ impl Stage for IlqrExploration {
             mean_model_variance: mean_variance,
             mean_noise_std: noise_std_sum / ctx.steps as f64,
             noise_decay: decay,
+            plan_start,
         };
         let progress = &mut self.progress;
         if progress
@@ -335,4 +357,22 @@ impl Stage for IlqrExploration {
     fn clone_stage(&self) -> Box<dyn Stage> {
         Box::new(self.clone())
     }
+}
+
+/// For `skip_serializing_if`: a count left at its default.
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// Raw controls drawn uniformly within each input's bounds, one row per step: the
+/// start of the first plan and of each restart.
+fn random_controls(rng: &mut impl rand::Rng, steps: usize, bounds: &[Bounds]) -> Vec<Vec<f64>> {
+    (0..steps)
+        .map(|_| {
+            bounds
+                .iter()
+                .map(|b| rng.random_range(b.lower..b.upper))
+                .collect()
+        })
+        .collect()
 }
