@@ -12,7 +12,7 @@ pub use pretrain::{PretrainBenchRow, pretrain_report};
 use std::time::Instant;
 
 use ebpilco_api::simd::SimdLevel;
-use ebpilco_api::{Error, Plant, rollout};
+use ebpilco_api::{Bounds, Error, Plant, rollout};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -56,12 +56,7 @@ pub fn bench_plant(plant: &mut dyn Plant, seconds: f64, repeats: usize, seed: u6
     let steps = (seconds / spec.dt).round() as usize;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let inputs: Vec<Vec<f64>> = (0..steps)
-        .map(|_| {
-            spec.input_bounds
-                .iter()
-                .map(|b| rng.random_range(b.lower..b.upper))
-                .collect()
-        })
+        .map(|_| Bounds::uniform_input(&spec.input_bounds, &mut rng))
         .collect();
     let x0 = plant.rest_state();
     rollout(plant, &x0, &inputs)?; // surface errors before timing

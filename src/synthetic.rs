@@ -2,8 +2,8 @@
 //! MC-PILCO reference's exploration makes them (inputs uniform in the bounds, state
 //! measurements with additive Gaussian noise, start near the rest state).
 
-use ebpilco_api::{Error, Plant, Transitions};
-use rand::{RngExt, SeedableRng};
+use ebpilco_api::{Bounds, Error, Plant, Transitions};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -37,11 +37,7 @@ pub fn random_rollouts(
         };
         measured.push(noisy(x0, &mut rng));
         for _ in 0..steps {
-            let u: Vec<f64> = spec
-                .input_bounds
-                .iter()
-                .map(|b| rng.random_range(b.lower..b.upper))
-                .collect();
+            let u = Bounds::uniform_input(&spec.input_bounds, &mut rng);
             let x = plant.step(&u)?;
             inputs.push(u);
             measured.push(noisy(x, &mut rng));

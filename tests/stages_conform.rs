@@ -9,7 +9,7 @@ use ebpilco::ExperimentConfig;
 use ebpilco::api::config::Overrides;
 use ebpilco::api::observer::Silent;
 use ebpilco::api::testing::{StageSetup, check_stage};
-use ebpilco::api::{Shared, Stage, Transitions};
+use ebpilco::api::{Shared, Stage, Transitions, TrialOutput};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -85,6 +85,15 @@ fn initial_policy(cfg: &ExperimentConfig) -> Shared {
     }
 }
 
+/// Two `IlqrExploration` trials of `cfg` after the random trial's `data`.
+fn two_ilqr_trials(cfg: &ExperimentConfig, data: &Transitions) -> Vec<TrialOutput> {
+    check_stage(
+        stage(cfg, "IlqrExploration"),
+        &setup(cfg, data.clone(), Shared::default()),
+        2,
+    )
+}
+
 #[test]
 fn random_exploration_conforms() {
     let cfg = config();
@@ -115,14 +124,10 @@ fn ilqr_exploration_conforms() {
 fn ilqr_exploration_warm_started_from_the_last_plan_conforms() {
     let (cold_cfg, warm_cfg) = (config(), config_with(&["stages.2.warm_start=true"]));
     let data = random_data(&cold_cfg);
-    let run = |cfg: &ExperimentConfig| {
-        check_stage(
-            stage(cfg, "IlqrExploration"),
-            &setup(cfg, data.clone(), Shared::default()),
-            2,
-        )
-    };
-    let (cold, warm) = (run(&cold_cfg), run(&warm_cfg));
+    let (cold, warm) = (
+        two_ilqr_trials(&cold_cfg, &data),
+        two_ilqr_trials(&warm_cfg, &data),
+    );
     // The first plan starts from random controls either way; the second from the
     // first plan instead of zero controls, so it ends elsewhere.
     assert_eq!(warm[0].rollout.inputs, cold[0].rollout.inputs);
@@ -133,15 +138,11 @@ fn ilqr_exploration_warm_started_from_the_last_plan_conforms() {
 fn ilqr_exploration_with_random_restarts_conforms_and_follows_the_cheapest_plan() {
     let (one_cfg, restart_cfg) = (config(), config_with(&["stages.2.restarts=3"]));
     let data = random_data(&one_cfg);
-    let run = |cfg: &ExperimentConfig| {
-        check_stage(
-            stage(cfg, "IlqrExploration"),
-            &setup(cfg, data.clone(), Shared::default()),
-            2,
-        )
-    };
-    let (one, restarted) = (run(&one_cfg), run(&restart_cfg));
-    let detail = |outs: &[ebpilco::api::TrialOutput], k: usize, key: &str| outs[k].details.get(key);
+    let (one, restarted) = (
+        two_ilqr_trials(&one_cfg, &data),
+        two_ilqr_trials(&restart_cfg, &data),
+    );
+    let detail = |outs: &[TrialOutput], k: usize, key: &str| outs[k].details.get(key);
     // The first trial's usual start (random controls drawn first) and model are the
     // same in both runs: the plan followed is that plan (start 0, the same cost to
     // the bit) or a restart's strictly cheaper one.

@@ -7,7 +7,6 @@ use ebpilco_api::{
     Bounds, Details, Error, Policy, Result, Stage, Tables, TrialContext, TrialMetrics, TrialOutput,
 };
 use ebpilco_policies::TimeVaryingLinear;
-use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
@@ -253,11 +252,10 @@ impl Stage for IlqrExploration {
         )?;
         let mut plan_start = (self.restarts > 0).then_some(0);
         for restart in 1..=self.restarts {
-            let start = random_controls(ctx.rng, plan_steps, bounds);
+            let controls = random_controls(ctx.rng, plan_steps, bounds);
             let candidate =
-                optimizer.optimize(&*model, cost, &x_mean, plan_steps, Some(&start), ctx.observer)?;
-            // Strictly lower: a tie keeps the earlier start, so the result does not
-            // depend on floating-point noise between equal plans.
+                optimizer.optimize(&*model, cost, &x_mean, plan_steps, Some(&controls), ctx.observer)?;
+            // Strictly lower: a tie keeps the earlier start.
             if candidate.cost() < plan.cost() {
                 plan = candidate;
                 plan_start = Some(restart);
@@ -366,13 +364,6 @@ fn is_zero(n: &usize) -> bool {
 
 /// Raw controls drawn uniformly within each input's bounds, one row per step: the
 /// start of the first plan and of each restart.
-fn random_controls(rng: &mut impl rand::Rng, steps: usize, bounds: &[Bounds]) -> Vec<Vec<f64>> {
-    (0..steps)
-        .map(|_| {
-            bounds
-                .iter()
-                .map(|b| rng.random_range(b.lower..b.upper))
-                .collect()
-        })
-        .collect()
+fn random_controls(rng: &mut impl rand::RngExt, steps: usize, bounds: &[Bounds]) -> Vec<Vec<f64>> {
+    (0..steps).map(|_| Bounds::uniform_input(bounds, rng)).collect()
 }

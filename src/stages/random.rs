@@ -3,8 +3,7 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Error, Result, Stage, Tables, TrialContext, TrialOutput};
-use rand::RngExt;
+use ebpilco_api::{Bounds, Error, Result, Stage, Tables, TrialContext, TrialOutput};
 use serde::{Deserialize, Serialize};
 
 /// Rollouts with inputs drawn uniformly within the bounds, independently at every
@@ -52,12 +51,7 @@ impl Stage for RandomExploration {
             ctx.steps,
             ctx.rollout.noise_std,
             ctx.rng,
-            |_, _, rng| {
-                Ok(bounds
-                    .iter()
-                    .map(|b| rng.random_range(b.lower..b.upper))
-                    .collect())
-            },
+            |_, _, rng| Ok(Bounds::uniform_input(&bounds, rng)),
         )?;
         Ok(TrialOutput {
             rollout,

@@ -16,6 +16,23 @@ pub struct Bounds {
 }
 
 impl Bounds {
+    /// One input drawn uniformly within each of `bounds` (the random-exploration
+    /// input, and a random start for a trajectory optimiser).
+    ///
+    /// ```
+    /// use ebpilco_api::Bounds;
+    /// use rand::SeedableRng;
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    /// let u = Bounds::uniform_input(&[Bounds::symmetric(10.0)], &mut rng);
+    /// assert!(u.len() == 1 && u[0].abs() < 10.0);
+    /// ```
+    pub fn uniform_input(bounds: &[Bounds], rng: &mut impl rand::RngExt) -> Vec<f64> {
+        bounds
+            .iter()
+            .map(|b| rng.random_range(b.lower..b.upper))
+            .collect()
+    }
+
     /// The symmetric interval `[-max, max]`.
     pub fn symmetric(max: f64) -> Self {
         Bounds {

@@ -4,6 +4,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::plant::{Plant, rollout};
+use crate::spec::Bounds;
 
 /// Number of control steps in the rollouts of [`check_plant`].
 const CHECK_STEPS: usize = 40;
@@ -32,12 +33,7 @@ pub fn check_plant(mut plant: Box<dyn Plant>) {
 
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let inputs: Vec<Vec<f64>> = (0..CHECK_STEPS)
-        .map(|_| {
-            spec.input_bounds
-                .iter()
-                .map(|b| rng.random_range(b.lower..b.upper))
-                .collect()
-        })
+        .map(|_| Bounds::uniform_input(&spec.input_bounds, &mut rng))
         .collect();
     let mut x0 = rest.clone();
     for v in &mut x0 {
