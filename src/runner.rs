@@ -55,6 +55,10 @@ pub struct TrialSummary {
     /// Stage-specific numbers.
     #[serde(default)]
     pub details: Details,
+    /// Whether the trial's `model.json` is a model of the stage's own (e.g.
+    /// `McPilcoTrials`' `[stages.model]`) rather than the experiment's `[model]`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub stage_model: bool,
 }
 
 /// `summary.json`.
@@ -333,6 +337,7 @@ impl Runner {
             optimize_seconds: out.optimize_seconds,
             rollout_seconds: out.rollout_seconds,
             details: out.details.clone(),
+            stage_model: out.model.is_some(),
         };
         write_atomic(
             &dir.join("trajectory.csv"),
@@ -344,7 +349,8 @@ impl Runner {
         if let Some(p) = &out.policy {
             write_atomic(&dir.join("policy.json"), data_json(p)?.as_bytes())?;
         }
-        if let Some(m) = self.config.model.as_deref().filter(|m| m.spec().is_some()) {
+        let model = out.model.as_deref().or(self.config.model.as_deref());
+        if let Some(m) = model.filter(|m| m.spec().is_some()) {
             write_atomic(&dir.join("model.json"), data_json(m)?.as_bytes())?;
         }
         Ok(entry)
@@ -438,8 +444,14 @@ impl Runner {
             })?;
         }
         *shared = state.shared;
-        let model_file = last.join("model.json");
-        if model_file.exists() {
+        // `[model]` as last fitted: the latest trial's model.json that is not a stage's
+        // own model (that one is restored with its stage's state).
+        let experiment_model = (0..done).rev().find(|&t| !summary.trials[t].stage_model);
+        let model_file = match experiment_model {
+            Some(t) => self.trial_dir(t).join("model.json"),
+            None => PathBuf::new(),
+        };
+        if experiment_model.is_some() && model_file.exists() {
             let model: Box<dyn DynamicsModel> = serde_json::from_str(&read(model_file)?)
                 .map_err(|e| Error::invalid("model.json", e.to_string()))?;
             self.config.model = Some(model);

@@ -498,3 +498,83 @@ fn an_exploration_stage_ending_on_success_hands_its_trials_on() {
         "{err}"
     );
 }
+
+/// `McPilcoTrials` with a model of its own (`[stages.model]`, here the experiment's GP
+/// with a stricter subset of data and warm-started fits): its trials optimise on and
+/// save that model, the experiment's `[model]` is left alone, and a run stopped after
+/// the first MC-PILCO trial resumes with the stage's fitted model to the same result.
+#[test]
+fn a_stage_model_is_used_saved_and_resumed() {
+    let dir = tempfile::tempdir().unwrap();
+    let base =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/mc-pilco.toml"))
+            .unwrap();
+    let short = base
+        .replace("basis = 200", "basis = 30")
+        .replace(
+            "type = \"McPilcoTrials\"\ntrials = 5",
+            "type = \"McPilcoTrials\"\ntrials = 2",
+        )
+        .replace("particles = 400", "particles = 40")
+        .replace("first_steps = 2000", "first_steps = 30")
+        .replace("steps = 4000", "steps = 30")
+        + "\n[stages.model]\ntype = \"SpeedIntegrationGp\"\nwarm_start = true\n[stages.model.sod]\nthreshold = 0.05\nmode = \"absolute\"\n";
+    let cfg = dir.path().join("short.toml");
+    std::fs::write(&cfg, &short).unwrap();
+    let (full, stopped) = (dir.path().join("full"), dir.path().join("stopped"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        ok(&ebpilco(&args))
+    };
+    run(&full, &[]);
+    run(&stopped, &["--max-trials", "2"]);
+    run(&stopped, &["--resume"]);
+    let s = summary(&full);
+    assert!(s["trials"][0].get("stage_model").is_none(), "{}", s["trials"][0]);
+    for t in [1, 2] {
+        assert_eq!(s["trials"][t]["stage_model"], true, "{}", s["trials"][t]);
+        let model = std::fs::read_to_string(full.join(format!("trial_00{t}/model.json"))).unwrap();
+        assert!(
+            model.contains("\"warm_start\":true") && model.contains("\"absolute\""),
+            "trial {t}'s model.json is the stage's model"
+        );
+    }
+    // The stage's model (what the first MC-PILCO trial fitted) is in the resume state.
+    let state = std::fs::read_to_string(stopped.join("trial_001/state.json")).unwrap();
+    assert!(
+        state.contains("\"warm_start\":true"),
+        "{}",
+        &state[..300.min(state.len())]
+    );
+    for name in [
+        "trial_002/rollout.json",
+        "trial_002/policy.json",
+        "trial_002/model.json",
+    ] {
+        assert_eq!(
+            std::fs::read_to_string(full.join(name)).unwrap(),
+            std::fs::read_to_string(stopped.join(name)).unwrap(),
+            "{name}"
+        );
+    }
+    assert_eq!(s["trials"][2]["cost"], summary(&stopped)["trials"][2]["cost"]);
+
+    // Without `[model]` the stage's own is enough; without either the config is refused.
+    let no_model = short.replace(
+        "[model]\ntype = \"SpeedIntegrationGp\"\n[model.sod]                 # the reference's subset of data\nthreshold = 0.5             # × each GP's trained noise std\nmode = \"relative\"\n",
+        "",
+    );
+    assert_ne!(no_model, short);
+    let cfg2 = dir.path().join("no-model.toml");
+    std::fs::write(&cfg2, &no_model).unwrap();
+    ok(&ebpilco(&["check", cfg2.to_str().unwrap()]));
+    let neither = no_model.split("\n[stages.model]").next().unwrap().to_string();
+    std::fs::write(&cfg2, &neither).unwrap();
+    let out = ebpilco(&["check", cfg2.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("McPilcoTrials") && err.contains("[model]"),
+        "{err}"
+    );
+}

@@ -339,6 +339,7 @@ impl Stage for IlqrExploration {
             optimize_seconds,
             rollout_seconds,
             details: Details::of(&metrics),
+            ..Default::default()
         })
     }
 

@@ -250,6 +250,7 @@ mod tests {
             optimize_seconds: 1.0,
             rollout_seconds: 0.0,
             details,
+            stage_model: false,
         }
     }
 

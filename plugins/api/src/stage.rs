@@ -141,6 +141,9 @@ pub struct TrialOutput {
     pub rollout: Rollout,
     /// The policy that was applied, to be saved with the trial.
     pub policy: Option<Box<dyn Policy>>,
+    /// A model of the stage's own that the trial fitted and used instead of the
+    /// experiment's `[model]`: saved as the trial's `model.json` in its place.
+    pub model: Option<Box<dyn DynamicsModel>>,
     /// Seconds spent fitting the model.
     pub fit_seconds: f64,
     /// Seconds spent optimising (plans, policies).

@@ -3,7 +3,9 @@
 use std::time::Instant;
 
 use ebpilco_api::rollout::{closed_loop, sample_x0};
-use ebpilco_api::{Cost, Details, Error, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput};
+use ebpilco_api::{
+    Cost, Details, DynamicsModel, Error, Result, Stage, SystemSpec, Tables, TrialContext, TrialOutput,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::metrics::McPilcoTrialMetrics;
@@ -12,6 +14,13 @@ use crate::optimizer::{McPilco, Task, is_zero};
 /// Each trial: fit the model on all data, optimise the experiment's policy by
 /// MC-PILCO on it (the first trial of the stage with `first_steps`, later ones with
 /// `steps`), roll the policy out on the plant without dropout.
+///
+/// The model is the experiment's `[model]` unless the stage has its own
+/// (`[stages.model]`, any model type). A particle step through a GP costs
+/// O(particles · N² · steps) in its N kept points (the predictive variance), while an
+/// iLQR plan evaluates the mean at O(N) per state: a stage model with a stricter subset
+/// of data keeps MC-PILCO affordable on a large data set while the planning stages use
+/// every point.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct McPilcoTrials {
@@ -30,17 +39,26 @@ pub struct McPilcoTrials {
     /// within the horizon; simulated past it, the particles that fall pay for it.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub particle_margin: f64,
+    /// The model this stage fits and optimises on instead of the experiment's
+    /// `[model]` (absent: `[model]`). Fitted on all data each trial; the trial's
+    /// `model.json` is this model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<Box<dyn DynamicsModel>>,
     /// Trials done so far: runtime state, not a setting (never read from or written
     /// to a config; crosses a resume through [`Stage::state`]).
     #[serde(skip)]
     pub done: usize,
 }
 
-/// The runtime state of [`McPilcoTrials`] saved for a resume.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+/// The runtime state of [`McPilcoTrials`] saved for a resume: the trials done, and
+/// the stage's own model as last fitted (a model that warm-starts its next fit from
+/// the last one needs it to continue as if never interrupted).
+#[derive(Debug, Default, Serialize, Deserialize)]
 #[serde(default)]
 struct TrialsDone {
     done: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    model: Option<Box<dyn DynamicsModel>>,
 }
 
 fn default_trials() -> usize {
@@ -64,6 +82,11 @@ impl Stage for McPilcoTrials {
         self.cost
             .bind(spec)
             .map_err(|e| Error::invalid("McPilcoTrials [stages.cost]", e.to_string()))?;
+        if let Some(model) = &self.model {
+            model
+                .check(spec)
+                .map_err(|e| Error::invalid("McPilcoTrials [stages.model]", e.to_string()))?;
+        }
         // The particles alone, over the shortest rollout: refused here, before any trial,
         // when even that exceeds the machine (the full estimate is checked per trial).
         let (nx, nu) = (spec.state_dim(), spec.input_dim());
@@ -78,7 +101,11 @@ impl Stage for McPilcoTrials {
     }
 
     fn check(&self, tables: Tables) -> Result<()> {
-        tables.require("McPilcoTrials", &["[model]", "[policy]"], "")?;
+        let needed: &[&str] = match self.model {
+            Some(_) => &["[policy]"],
+            None => &["[model]", "[policy]"],
+        };
+        tables.require("McPilcoTrials", needed, "")?;
         if self.trials == 0 {
             return Err(Error::invalid("McPilcoTrials", "trials must be at least 1"));
         }
@@ -92,15 +119,18 @@ impl Stage for McPilcoTrials {
     }
 
     fn run_trial(&mut self, ctx: TrialContext<'_>) -> Result<TrialOutput> {
-        let model = ctx
-            .model
-            .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [model]"))?;
+        self.bind(ctx.spec)?;
         let policy = ctx
             .shared
             .policy
             .as_mut()
             .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [policy] in the config"))?;
-        self.bind(ctx.spec)?;
+        let model: &mut dyn DynamicsModel = match self.model.as_deref_mut() {
+            Some(own) => own,
+            None => ctx
+                .model
+                .ok_or_else(|| Error::invalid("McPilcoTrials", "needs [model] or [stages.model]"))?,
+        };
 
         let start = Instant::now();
         model.fit(ctx.spec, ctx.data, ctx.observer)?;
@@ -156,6 +186,7 @@ impl Stage for McPilcoTrials {
         Ok(TrialOutput {
             rollout,
             policy: Some(applied),
+            model: self.model.as_ref().map(|m| m.clone_model()),
             fit_seconds,
             optimize_seconds,
             rollout_seconds: start.elapsed().as_secs_f64(),
@@ -164,13 +195,24 @@ impl Stage for McPilcoTrials {
     }
 
     fn state(&self) -> serde_json::Value {
-        serde_json::to_value(TrialsDone { done: self.done }).unwrap_or_default()
+        let state = TrialsDone {
+            done: self.done,
+            model: self.model.as_ref().map(|m| m.clone_model()),
+        };
+        serde_json::to_value(state).unwrap_or_default()
     }
 
     fn restore(&mut self, state: serde_json::Value) -> Result<()> {
-        let TrialsDone { done } = serde_json::from_value(state)
+        let TrialsDone { done, model } = serde_json::from_value(state)
             .map_err(|e| Error::invalid("McPilcoTrials state", e.to_string()))?;
         self.done = done;
+        // The fitted model replaces the unfitted one of the settings (a state saved
+        // before the stage had a model of its own, or without one, has none).
+        if self.model.is_some()
+            && let Some(fitted) = model
+        {
+            self.model = Some(fitted);
+        }
         Ok(())
     }
 
