@@ -473,8 +473,8 @@ pub fn step_report(
 
 /// Runs `ebpilco bench step CONFIG`: one MC-PILCO optimisation step of the config's
 /// first `McPilcoTrials` stage — its particles, cost, initial dropout and simulated
-/// steps (the horizon plus its `particle_margin`) — with the config's `[model]` fitted
-/// on `n` transitions of random-input rollouts of its plant (inputs uniform in the
+/// steps (the horizon plus its `particle_margin`) — with the stage's `[stages.model]`, or
+/// else the config's `[model]`, fitted on `n` transitions of random-input rollouts of its plant (inputs uniform in the
 /// bounds, a rollout per horizon, measurement noise and initial spread from
 /// `[rollout]`) and its `[policy]` initialised from the config's seed.
 pub fn step_config_report(
@@ -503,9 +503,11 @@ pub fn step_config_report(
     let mut plant = cfg.plant.clone_plant();
     let spec = plant.spec();
     ebpilco_api::Stage::bind(&mut stage, &spec)?;
-    let model_table = cfg
+    // The stage's own model when it has one (`[stages.model]`), else `[model]`.
+    let model_table = stage
         .model
         .as_ref()
+        .or(cfg.model.as_ref())
         .ok_or_else(|| Error::invalid(source, "has no [model] to fit"))?;
     let policy_table = cfg
         .policy

@@ -76,6 +76,34 @@ fn a_config_times_its_own_mcpilco_stage() {
     assert_eq!(rows[0]["sod"], false);
     assert!(rows[0].get("polynomial_degree").is_none());
 
+    // A stage with a model of its own is timed with that model: here the same GP with a
+    // subset of data whose threshold (a latent std of 1000) keeps only the first point.
+    let out = stdout(&ebpilco(&[
+        "bench",
+        "step",
+        "models/pendubot/eb-mc-pilco.toml",
+        "--n",
+        "40",
+        "--threads",
+        "1",
+        "--repeats",
+        "1",
+        "--set",
+        "stages.4.optimizer.particles=8",
+        "--set",
+        "~model.sod",
+        "--set",
+        "stages.4.model.type=SpeedIntegrationGp",
+        "--set",
+        "stages.4.model.sod.threshold=1000.0",
+        "--set",
+        "stages.4.model.sod.mode=absolute",
+    ]));
+    let own = crate::rows(&out);
+    assert_eq!(own[0]["sod"], true, "{out}");
+    let kept: Vec<u64> = serde_json::from_value(own[0]["kept"].clone()).unwrap();
+    assert!(kept.iter().all(|&k| k < 40), "{out}");
+
     for (args, message) in [
         (
             vec!["models/pendubot/base.toml"],
