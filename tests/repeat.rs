@@ -738,6 +738,10 @@ fn committed_aggregates_and_the_readme_tables_regenerate() {
         ),
         (vec!["models/pendubot/results".into()], "models/pendubot/results"),
         (
+            vec!["models/double_cartpole/results".into()],
+            "models/double_cartpole/results",
+        ),
+        (
             vec!["models/pendubot/variants/results".into()],
             "models/pendubot/variants/results",
         ),
