@@ -473,10 +473,11 @@ pub fn step_report(
 
 /// Runs `ebpilco bench step CONFIG`: one MC-PILCO optimisation step of the config's
 /// first `McPilcoTrials` stage — its particles, cost, initial dropout and simulated
-/// steps (the horizon plus its `particle_margin`) — with the stage's `[stages.model]`, or
-/// else the config's `[model]`, fitted on `n` transitions of random-input rollouts of its plant (inputs uniform in the
-/// bounds, a rollout per horizon, measurement noise and initial spread from
-/// `[rollout]`) and its `[policy]` initialised from the config's seed.
+/// steps (the horizon plus its `particle_margin`) — with the stage's `[stages.model]`,
+/// or else the config's `[model]`, fitted on `n` transitions of random-input rollouts
+/// of its plant (inputs uniform in the bounds, a rollout per horizon, measurement noise
+/// and initial spread from `[rollout]`) and its `[policy]` initialised from the
+/// config's seed.
 pub fn step_config_report(
     cfg: &crate::experiment::ExperimentConfig,
     source: &str,

@@ -446,12 +446,12 @@ impl Runner {
         *shared = state.shared;
         // `[model]` as last fitted: the latest trial's model.json that is not a stage's
         // own model (that one is restored with its stage's state).
-        let experiment_model = (0..done).rev().find(|&t| !summary.trials[t].stage_model);
-        let model_file = match experiment_model {
-            Some(t) => self.trial_dir(t).join("model.json"),
-            None => PathBuf::new(),
-        };
-        if experiment_model.is_some() && model_file.exists() {
+        let experiment_model = (0..done)
+            .rev()
+            .find(|&t| !summary.trials[t].stage_model)
+            .map(|t| self.trial_dir(t).join("model.json"))
+            .filter(|file| file.exists());
+        if let Some(model_file) = experiment_model {
             let model: Box<dyn DynamicsModel> = serde_json::from_str(&read(model_file)?)
                 .map_err(|e| Error::invalid("model.json", e.to_string()))?;
             self.config.model = Some(model);
