@@ -51,9 +51,10 @@ fn the_synthetic_case_has_a_row_per_degree_and_mode() {
     );
 }
 
-#[test]
-fn a_config_times_its_own_mcpilco_stage() {
-    let out = stdout(&ebpilco(&[
+/// `bench step` of the pendubot's EB config on 40 points with 8 particles, one
+/// repeat, without `[model]`'s subset of data, plus `extra` arguments.
+fn bench_pendubot_step(extra: &[&str]) -> String {
+    let mut args = vec![
         "bench",
         "step",
         "models/pendubot/eb-mc-pilco.toml",
@@ -67,7 +68,14 @@ fn a_config_times_its_own_mcpilco_stage() {
         "stages.4.optimizer.particles=8",
         "--set",
         "~model.sod",
-    ]));
+    ];
+    args.extend_from_slice(extra);
+    stdout(&ebpilco(&args))
+}
+
+#[test]
+fn a_config_times_its_own_mcpilco_stage() {
+    let out = bench_pendubot_step(&[]);
     // The horizon (90 steps) plus the stage's 1 s particle margin (20), 8 particles.
     assert!(out.contains("([[stages]] #4): 8 particles × 110 steps"), "{out}");
     let rows = rows(&out);
@@ -78,27 +86,14 @@ fn a_config_times_its_own_mcpilco_stage() {
 
     // A stage with a model of its own is timed with that model: here the same GP with a
     // subset of data whose threshold (a latent std of 1000) keeps only the first point.
-    let out = stdout(&ebpilco(&[
-        "bench",
-        "step",
-        "models/pendubot/eb-mc-pilco.toml",
-        "--n",
-        "40",
-        "--threads",
-        "1",
-        "--repeats",
-        "1",
-        "--set",
-        "stages.4.optimizer.particles=8",
-        "--set",
-        "~model.sod",
+    let out = bench_pendubot_step(&[
         "--set",
         "stages.4.model.type=SpeedIntegrationGp",
         "--set",
         "stages.4.model.sod.threshold=1000.0",
         "--set",
         "stages.4.model.sod.mode=absolute",
-    ]));
+    ]);
     let own = crate::rows(&out);
     assert_eq!(own[0]["sod"], true, "{out}");
     let kept: Vec<u64> = serde_json::from_value(own[0]["kept"].clone()).unwrap();

@@ -218,9 +218,9 @@ fn bad_experiment_configs_fail_before_any_work() {
 
 /// A short MC-PILCO run (few particles, basis functions and steps): it runs through
 /// the runner, records its files, and the optimiser lowers the particle cost.
-#[test]
-fn a_short_mc_pilco_run_improves_the_policy() {
-    let dir = tempfile::tempdir().unwrap();
+/// `models/cartpole/mc-pilco.toml` made quick: 30 basis functions, 40 particles,
+/// `trials` MC-PILCO trials of which the first takes `first_steps` steps.
+fn short_cartpole_mc_pilco(trials: usize, first_steps: usize) -> String {
     let base =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/mc-pilco.toml"))
             .unwrap();
@@ -228,11 +228,18 @@ fn a_short_mc_pilco_run_improves_the_policy() {
         .replace("basis = 200", "basis = 30")
         .replace(
             "type = \"McPilcoTrials\"\ntrials = 5",
-            "type = \"McPilcoTrials\"\ntrials = 1",
+            &format!("type = \"McPilcoTrials\"\ntrials = {trials}"),
         )
         .replace("particles = 400", "particles = 40")
-        .replace("first_steps = 2000", "first_steps = 60");
+        .replace("first_steps = 2000", &format!("first_steps = {first_steps}"));
     assert_ne!(short, base);
+    short
+}
+
+#[test]
+fn a_short_mc_pilco_run_improves_the_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let short = short_cartpole_mc_pilco(1, 60);
     let cfg = dir.path().join("short.toml");
     std::fs::write(&cfg, short).unwrap();
     let out = dir.path().join("run");
@@ -506,18 +513,7 @@ fn an_exploration_stage_ending_on_success_hands_its_trials_on() {
 #[test]
 fn a_stage_model_is_used_saved_and_resumed() {
     let dir = tempfile::tempdir().unwrap();
-    let base =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/mc-pilco.toml"))
-            .unwrap();
-    let short = base
-        .replace("basis = 200", "basis = 30")
-        .replace(
-            "type = \"McPilcoTrials\"\ntrials = 5",
-            "type = \"McPilcoTrials\"\ntrials = 2",
-        )
-        .replace("particles = 400", "particles = 40")
-        .replace("first_steps = 2000", "first_steps = 30")
-        .replace("steps = 4000", "steps = 30")
+    let short = short_cartpole_mc_pilco(2, 30).replace("steps = 4000", "steps = 30")
         + "\n[stages.model]\ntype = \"SpeedIntegrationGp\"\nwarm_start = true\n[stages.model.sod]\nthreshold = 0.05\nmode = \"absolute\"\n";
     let cfg = dir.path().join("short.toml");
     std::fs::write(&cfg, &short).unwrap();
