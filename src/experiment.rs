@@ -47,6 +47,13 @@ pub struct ExperimentConfig {
     pub rollout: RolloutSettings,
     /// When a trial counts as solving the task. Required, like `report_cost`.
     pub success: SuccessCriterion,
+    /// When a stage that ends early (`until_success`) hands its unused trials to the
+    /// next stage, if not at `[success]`: a criterion of the same form, usually a
+    /// looser one (the poles up, the cart not yet back), so that the next stage
+    /// refines a controller that nearly works instead of the exploration spending
+    /// trials on the last centimetres. Absent: `[success]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand_over: Option<SuccessCriterion>,
     /// The algorithm: its stages in order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stages: Vec<Box<dyn Stage>>,
@@ -112,13 +119,23 @@ impl ExperimentConfig {
                 .initialize(&spec, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0))
                 .map_err(|e| ebpilco_api::Error::invalid("[policy]", e.to_string()))?;
         }
-        if self.success.window > self.rollout.horizon + 1e-9 {
+        let criteria = std::iter::once(("[success]", &self.success))
+            .chain(self.hand_over.as_ref().map(|h| ("[hand_over]", h)));
+        for (table, criterion) in criteria {
+            if criterion.window > self.rollout.horizon + 1e-9 {
+                return Err(ebpilco_api::Error::invalid(
+                    format!("{table} `window`"),
+                    format!(
+                        "is {} s, longer than the [rollout] horizon of {} s",
+                        criterion.window, self.rollout.horizon
+                    ),
+                ));
+            }
+        }
+        if self.hand_over.is_some() && !self.stages.iter().any(|s| s.ends_on_success()) {
             return Err(ebpilco_api::Error::invalid(
-                "[success] `window`",
-                format!(
-                    "is {} s, longer than the [rollout] horizon of {} s",
-                    self.success.window, self.rollout.horizon
-                ),
+                "[hand_over]",
+                "has no effect: no stage ends early (`until_success = true`) to hand over at it",
             ));
         }
         if let Some(last) = self.stages.last().filter(|s| s.trials() == 0) {
@@ -175,10 +192,13 @@ impl ExperimentConfig {
     }
 
     /// Binds the tables whose meaning depends on the plant — the costs and the
-    /// success criterion — to `spec`: used on load, and again when a run is replayed
+    /// success and hand-over criteria — to `spec`: used on load, and again when a run is replayed
     /// on another plant (their geometry then comes from that plant).
     pub fn bind_plant_tables(&mut self, spec: &ebpilco_api::SystemSpec) -> ebpilco_api::Result<()> {
         self.success.bind(spec)?;
+        if let Some(h) = &mut self.hand_over {
+            h.bind_table("hand_over", spec)?;
+        }
         self.report_cost
             .bind(spec)
             .map_err(|e| ebpilco_api::Error::invalid("[report_cost]", e.to_string()))?;

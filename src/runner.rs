@@ -44,6 +44,10 @@ pub struct TrialSummary {
     pub cost: f64,
     /// Whether the trial met the success criterion.
     pub success: bool,
+    /// Whether the trial met the config's `[hand_over]` criterion (absent without
+    /// one: a stage that ends early then ends at `success`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand_over: Option<bool>,
     /// Wall-clock seconds: model fit + optimisation + rollout.
     pub seconds: f64,
     /// Seconds fitting the model.
@@ -59,6 +63,14 @@ pub struct TrialSummary {
     /// `McPilcoTrials`' `[stages.model]`) rather than the experiment's `[model]`.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub stage_model: bool,
+}
+
+impl TrialSummary {
+    /// Whether the trial ends a stage that ends early (`Stage::ends_on_success`): it
+    /// met `[hand_over]`, or `[success]` when the config has no `[hand_over]`.
+    pub fn ends_early_stage(&self) -> bool {
+        self.hand_over.unwrap_or(self.success)
+    }
 }
 
 /// `summary.json`.
@@ -222,9 +234,9 @@ impl Runner {
                 if trial >= limit {
                     return Ok(summary);
                 }
-                let succeeded = if trial < next {
+                let ends_stage = if trial < next {
                     // Done before a resume: its recorded outcome replays the schedule.
-                    summary.trials[trial].success
+                    summary.trials[trial].ends_early_stage()
                 } else {
                     let name = ebpilco_api::registry::type_name_of(stages[s].as_ref());
                     let mut prepared = Preparation::default();
@@ -262,18 +274,23 @@ impl Runner {
                         &self.trial_dir(trial).join("state.json"),
                         data_json(&state)?.as_bytes(),
                     )?;
-                    let succeeded = entry.success;
+                    let ends_stage = entry.ends_early_stage();
                     summary.seconds += entry.seconds;
                     summary.trials.push(entry);
                     write_atomic(&self.out.join("summary.json"), json(&summary)?.as_bytes())?;
-                    succeeded
+                    ends_stage
                 };
                 trial += 1;
-                if succeeded && stages[s].ends_on_success() && local + 1 < budget {
+                if ends_stage && stages[s].ends_on_success() && local + 1 < budget {
                     handed_over = budget - (local + 1);
                     if trial > next {
+                        let table = if self.config.hand_over.is_some() {
+                            "[hand_over]"
+                        } else {
+                            "[success]"
+                        };
                         observer.message(&format!(
-                        "trial {trial} met [success]: {} hands its {handed_over} unused trial(s) to the next stage",
+                        "trial {trial} met {table}: {} hands its {handed_over} unused trial(s) to the next stage",
                             ebpilco_api::registry::type_name_of(stages[s].as_ref())
                         ));
                     }
@@ -327,11 +344,13 @@ impl Runner {
         let r = &out.rollout;
         let cost = r.cost_sum(self.config.report_cost.as_ref());
         let success = self.config.success.evaluate(&r.true_states, self.spec.dt);
+        let hand_over = self.config.hand_over.as_ref();
         let entry = TrialSummary {
             trial,
             stage: stage.to_string(),
             cost,
             success,
+            hand_over: hand_over.map(|h| h.evaluate(&r.true_states, self.spec.dt)),
             seconds: out.fit_seconds + out.optimize_seconds + out.rollout_seconds,
             fit_seconds: out.fit_seconds,
             optimize_seconds: out.optimize_seconds,
@@ -410,9 +429,16 @@ impl Runner {
             let path = self.trial_dir(t).join("metrics.json");
             let metrics: serde_json::Value =
                 serde_json::from_str(&read(path.clone())?).map_err(unreadable(path.clone()))?;
-            summary
-                .trials
-                .push(serde_json::from_value(metrics["metrics"].clone()).map_err(unreadable(path))?);
+            let mut entry: TrialSummary =
+                serde_json::from_value(metrics["metrics"].clone()).map_err(unreadable(path))?;
+            if entry.hand_over.is_none() {
+                // A trial recorded without `[hand_over]` (taken over from a run whose
+                // config lacks it, e.g. GP-iLQR's trials continued as EB-MC-PILCO's
+                // exploration) is judged on its rollout, as this run would have.
+                let hand_over = self.config.hand_over.as_ref();
+                entry.hand_over = hand_over.map(|h| h.evaluate(&r.true_states, self.spec.dt));
+            }
+            summary.trials.push(entry);
         }
         summary.seconds = summary.trials.iter().map(|t| t.seconds).sum();
         let last = self.trial_dir(done - 1);

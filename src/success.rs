@@ -287,23 +287,29 @@ impl SuccessCriterion {
     /// Checks the window and every condition against `spec` and resolves names,
     /// links and goal points. Errors name the condition (`[[success.conditions]] #k`).
     pub fn bind(&mut self, spec: &SystemSpec) -> Result<()> {
+        self.bind_table("success", spec)
+    }
+
+    /// [`Self::bind`] for a criterion read from the config table `table` (without
+    /// brackets, e.g. `hand_over`), which its errors name.
+    pub fn bind_table(&mut self, table: &str, spec: &SystemSpec) -> Result<()> {
         if !(self.window.is_finite() && self.window > 0.0) {
             return Err(Error::invalid(
-                "[success] `window`",
+                format!("[{table}] `window`"),
                 format!("must be a positive number of seconds, got {}", self.window),
             ));
         }
         if self.conditions.is_empty() {
             return Err(Error::invalid(
-                "[success]",
-                "has no conditions; add at least one [[success.conditions]]",
+                format!("[{table}]"),
+                format!("has no conditions; add at least one [[{table}.conditions]]"),
             ));
         }
         let bound = self
             .conditions
             .iter()
             .enumerate()
-            .map(|(i, c)| c.bind(&format!("[[success.conditions]] #{}", i + 1), spec))
+            .map(|(i, c)| c.bind(&format!("[[{table}.conditions]] #{}", i + 1), spec))
             .collect::<Result<Vec<_>>>()?;
         self.bound = Some(bound);
         Ok(())

@@ -506,6 +506,117 @@ fn an_exploration_stage_ending_on_success_hands_its_trials_on() {
     );
 }
 
+/// With a `[hand_over]` table, a stage that ends early ends at its first trial that
+/// meets that criterion instead of `[success]` (here one every trial meets: the first
+/// iLQR trial hands over), each trial records whether it met it, a resume replays
+/// the schedule from the record, and a `[hand_over]` no stage uses is refused, as is
+/// a broken condition of it, by its own table's name.
+#[test]
+fn a_hand_over_criterion_ends_the_exploration_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/cartpole/eb-mc-pilco.toml"),
+    )
+    .unwrap();
+    let hand_over = "\n[hand_over]\nwindow = 0.1\n[[hand_over.conditions]]\nstate = \"p\"\ntarget = 0.0\ntolerance = 1e9\n";
+    let cfg = dir.path().join("hand_over.toml");
+    std::fs::write(&cfg, base.clone() + hand_over).unwrap();
+    let short = [
+        "stages.2.trials=3",
+        "stages.2.until_success=true",
+        "stages.4.trials=1",
+        "policy.basis=30",
+        "stages.3.trajectories=4",
+        "stages.4.optimizer.particles=40",
+        "stages.4.optimizer.first_steps=20",
+        "stages.4.optimizer.steps=20",
+    ];
+    let run = |config: &Path, out: &Path, extra: &[&str]| {
+        let mut args = vec!["run", config.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        for s in short {
+            args.extend(["--set", s]);
+        }
+        args.extend_from_slice(extra);
+        ebpilco(&args)
+    };
+    let (full, stopped) = (dir.path().join("full"), dir.path().join("stopped"));
+    let out = run(&cfg, &full, &["--log-every", "1000"]);
+    let text = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("trial 2 met [hand_over]: IlqrExploration hands its 2 unused trial(s)"),
+        "{text}"
+    );
+    let a = summary(&full);
+    let stages: Vec<&str> = a["trials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["stage"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        stages,
+        [
+            "RandomExploration",
+            "IlqrExploration",
+            "McPilcoTrials",
+            "McPilcoTrials",
+            "McPilcoTrials"
+        ]
+    );
+    for t in a["trials"].as_array().unwrap() {
+        assert_eq!(t["hand_over"], true, "{t}");
+    }
+    assert_eq!(
+        a["trials"][1]["success"], false,
+        "[success] alone would not end the stage"
+    );
+
+    let out = run(&cfg, &stopped, &["--max-trials", "2"]);
+    assert!(out.status.success());
+    // A trial recorded without the criterion is judged on its rollout on resume.
+    let metrics = stopped.join("trial_001/metrics.json");
+    let text = std::fs::read_to_string(&metrics).unwrap();
+    let without = text.replace("\"hand_over\": true,", "");
+    assert_ne!(text, without);
+    std::fs::write(&metrics, without).unwrap();
+    let out = run(&cfg, &stopped, &["--resume"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let b = summary(&stopped);
+    for t in 0..stages.len() {
+        for key in ["stage", "cost", "success", "hand_over"] {
+            assert_eq!(a["trials"][t][key], b["trials"][t][key], "trial {t} {key}");
+        }
+    }
+
+    let unused = dir.path().join("unused.toml");
+    std::fs::write(&unused, base.clone() + hand_over).unwrap();
+    let out = ebpilco(&["check", unused.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("[hand_over]: has no effect"),
+        "{err}"
+    );
+    let broken = dir.path().join("broken.toml");
+    std::fs::write(
+        &broken,
+        base + &hand_over.replace("state = \"p\"", "state = \"q\""),
+    )
+    .unwrap();
+    let out = ebpilco(&[
+        "check",
+        broken.to_str().unwrap(),
+        "--set",
+        "stages.2.until_success=true",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains("[[hand_over.conditions]] #1 `state`: no state is called \"q\""),
+        "{err}"
+    );
+}
+
 /// `McPilcoTrials` with a model of its own (`[stages.model]`, here the experiment's GP
 /// with a stricter subset of data and warm-started fits): its trials optimise on and
 /// save that model, the experiment's `[model]` is left alone, and a run stopped after

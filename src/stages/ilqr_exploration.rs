@@ -69,9 +69,10 @@ pub struct IlqrExploration {
     /// cost); planning past the trial's end keeps a stabilising feedback law for the
     /// whole trial. The paper does not say how it handles the horizon end.
     pub plan_margin: f64,
-    /// End the stage at its first trial that meets `[success]`, handing its unused
-    /// trials to the next stage: explore until the planner's controller works on the
-    /// plant, then pretrain on it (`trials` is then the most the stage runs).
+    /// End the stage at its first trial that meets `[success]` (or the config's
+    /// `[hand_over]`, when it has one), handing its unused trials to the next stage:
+    /// explore until the planner's controller works on the plant, then pretrain on it
+    /// (`trials` is then the most the stage runs).
     pub until_success: bool,
     /// What the stage has learned so far (not a setting: never read from or written
     /// to a config; crosses a resume through [`Stage::state`]).

@@ -245,6 +245,7 @@ mod tests {
             stage: stage.into(),
             cost,
             success: cost < 20.0,
+            hand_over: None,
             seconds: 1.0,
             fit_seconds: 0.0,
             optimize_seconds: 1.0,

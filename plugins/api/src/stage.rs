@@ -291,7 +291,7 @@ pub trait Stage: std::fmt::Debug + Send + Sync {
     fn trials(&self) -> usize;
 
     /// Whether the stage ends after its first trial that meets the experiment's
-    /// `[success]` (false by default). Its unused trials then go to the next stage
+    /// `[success]` (or its `[hand_over]`, when it has one; false by default). Its unused trials then go to the next stage
     /// with trials, so the run's total stays the sum of the stages' `trials`; the
     /// config is refused when no such stage follows. A pure function of the
     /// settings: a resumed run replays it from the recorded successes.
