@@ -20,7 +20,11 @@ fn eb_mc_pilco_runs_two_short_trials_from_config() {
         "--out",
         out.to_str().unwrap(),
     ];
-    for set in ["rollout.horizon=1.0", "success.window=0.5"] {
+    for set in [
+        "rollout.horizon=1.0",
+        "success.window=0.5",
+        "hand_over.window=0.5",
+    ] {
         args.extend(["--set", set]);
     }
     let text = stdout(&ebpilco(&args));
@@ -30,6 +34,10 @@ fn eb_mc_pilco_runs_two_short_trials_from_config() {
     let trials = summary["trials"].as_array().unwrap();
     let stages: Vec<&str> = trials.iter().map(|t| t["stage"].as_str().unwrap()).collect();
     assert_eq!(stages, ["RandomExploration", "IlqrExploration"]);
+    assert!(
+        trials[1]["hand_over"].is_boolean(),
+        "the iLQR trial records [hand_over]"
+    );
     for t in trials {
         // 20 steps (and the final state) of a cost in [0, 1].
         let cost = t["cost"].as_f64().unwrap();
